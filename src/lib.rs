@@ -1,0 +1,3 @@
+//! beltrami: surface-mesh adaptation by the Laplace–Beltrami target-metric method.
+
+pub mod solver;

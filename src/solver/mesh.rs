@@ -1,0 +1,505 @@
+//! Hybrid meshes of triangles and quadrilaterals in the (u, v) parameter
+//! domain, their validation, edge adjacency and boundary classification.
+//!
+//! Cells are counter-clockwise in (u, v). A mesh given clockwise as a whole
+//! (negative total signed area) is **reoriented**, not rejected: every cell's
+//! node order is reversed and [`MeshCheck::reoriented`] says so. A single cell
+//! turning the other way inside a counter-clockwise mesh is a *folded* cell,
+//! which the solver untangles; two neighbouring cells that traverse their
+//! shared edge in the same direction are an inconsistently oriented mesh and
+//! are rejected.
+
+use std::collections::HashMap;
+
+use super::surface::{Domain, DomainEdges};
+
+/// One cell: a linear triangle or a bilinear quadrilateral, nodes counter-clockwise.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cell {
+    Tri([usize; 3]),
+    Quad([usize; 4]),
+}
+
+impl Cell {
+    /// A cell from a list of 3 or 4 node indices.
+    pub fn from_slice(nodes: &[usize]) -> Option<Cell> {
+        match *nodes {
+            [a, b, c] => Some(Cell::Tri([a, b, c])),
+            [a, b, c, d] => Some(Cell::Quad([a, b, c, d])),
+            _ => None,
+        }
+    }
+
+    pub fn nodes(&self) -> &[usize] {
+        match self {
+            Cell::Tri(n) => n,
+            Cell::Quad(n) => n,
+        }
+    }
+
+    pub fn is_quad(&self) -> bool {
+        matches!(self, Cell::Quad(_))
+    }
+
+    fn reversed(&self) -> Cell {
+        match *self {
+            Cell::Tri([a, b, c]) => Cell::Tri([a, c, b]),
+            Cell::Quad([a, b, c, d]) => Cell::Quad([a, d, c, b]),
+        }
+    }
+
+    /// The cell's edges as (from, to) in the cell's node order.
+    pub fn edges(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let n = self.nodes();
+        (0..n.len()).map(move |k| (n[k], n[(k + 1) % n.len()]))
+    }
+}
+
+/// A mesh in parameter space.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct Mesh {
+    pub uv: Vec<[f64; 2]>,
+    pub cells: Vec<Cell>,
+}
+
+/// Why a mesh was rejected. Every variant names the cell or node at fault.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum MeshError {
+    #[error("the mesh has no nodes")]
+    NoNodes,
+    #[error("the mesh has no cells")]
+    NoCells,
+    #[error("cell {cell} has {len} nodes; cells must have 3 (triangle) or 4 (quadrilateral)")]
+    CellArity { cell: usize, len: usize },
+    #[error("cell {cell} refers to node {index}, but the mesh has {nodes} nodes (0..{nodes})")]
+    IndexOutOfRange {
+        cell: usize,
+        index: i64,
+        nodes: usize,
+    },
+    #[error("cell {cell} uses node {node} more than once")]
+    RepeatedNode { cell: usize, node: usize },
+    #[error("node {node} has a non-finite coordinate ({u}, {v})")]
+    NonFinite { node: usize, u: f64, v: f64 },
+    #[error(
+        "node {node} at (u, v) = ({u}, {v}) lies outside the surface's domain [{}, {}] × [{}, {}]",
+        domain.u0, domain.u1, domain.v0, domain.v1
+    )]
+    OutsideDomain {
+        node: usize,
+        u: f64,
+        v: f64,
+        domain: Domain,
+    },
+    #[error("edge ({a}, {b}) is shared by {count} cells (at most 2 for a surface mesh)")]
+    NonManifoldEdge { a: usize, b: usize, count: usize },
+    #[error(
+        "cells {first} and {second} run along their shared edge ({a}, {b}) in the same direction: the mesh is not consistently oriented"
+    )]
+    InconsistentOrientation {
+        a: usize,
+        b: usize,
+        first: usize,
+        second: usize,
+    },
+}
+
+/// What validation found and did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct MeshCheck {
+    /// The mesh was clockwise as a whole and every cell was reversed.
+    pub reoriented: bool,
+    /// Cells with a non-positive corner triangle, before any solve.
+    pub folded_cells: usize,
+}
+
+/// Signed area of the triangle (a, b, c) in (u, v): positive when counter-clockwise.
+#[inline]
+pub fn signed_area(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
+    0.5 * ((b[0] - a[0]) * (c[1] - a[1]) - (c[0] - a[0]) * (b[1] - a[1]))
+}
+
+/// A cell is folded when the signed area of any of its corner triangles
+/// (corner, next node, previous node) is not positive. For a triangle that is
+/// its own signed area; for a quad it catches both inverted and non-convex cells.
+#[inline]
+pub fn is_folded(uv: &[[f64; 2]], cell: &Cell) -> bool {
+    let n = cell.nodes();
+    let k = n.len();
+    (0..k).any(|i| signed_area(uv[n[i]], uv[n[(i + 1) % k]], uv[n[(i + k - 1) % k]]) <= 0.0)
+}
+
+/// Number of folded cells of `cells` at the positions `uv`.
+pub fn count_folded(uv: &[[f64; 2]], cells: &[Cell]) -> usize {
+    cells.iter().filter(|c| is_folded(uv, c)).count()
+}
+
+impl Mesh {
+    pub fn new(uv: Vec<[f64; 2]>, cells: Vec<Cell>) -> Self {
+        Self { uv, cells }
+    }
+
+    /// Builds a mesh from untrusted index lists (as read from a file), checking
+    /// cell arity and index range.
+    pub fn from_indices(uv: Vec<[f64; 2]>, cells: &[Vec<i64>]) -> Result<Mesh, MeshError> {
+        let n = uv.len();
+        let mut out = Vec::with_capacity(cells.len());
+        let mut buf = [0usize; 4];
+        for (ci, c) in cells.iter().enumerate() {
+            if c.len() != 3 && c.len() != 4 {
+                return Err(MeshError::CellArity {
+                    cell: ci,
+                    len: c.len(),
+                });
+            }
+            for (k, &i) in c.iter().enumerate() {
+                if i < 0 || i as u64 >= n as u64 {
+                    return Err(MeshError::IndexOutOfRange {
+                        cell: ci,
+                        index: i,
+                        nodes: n,
+                    });
+                }
+                buf[k] = i as usize;
+            }
+            out.push(Cell::from_slice(&buf[..c.len()]).expect("arity checked"));
+        }
+        Ok(Mesh { uv, cells: out })
+    }
+
+    pub fn node_count(&self) -> usize {
+        self.uv.len()
+    }
+
+    pub fn cell_count(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// Sum of the cells' signed (shoelace) areas in (u, v).
+    pub fn signed_area(&self) -> f64 {
+        self.cells
+            .iter()
+            .map(|c| {
+                let n = c.nodes();
+                let k = n.len();
+                (0..k)
+                    .map(|i| {
+                        let (a, b) = (self.uv[n[i]], self.uv[n[(i + 1) % k]]);
+                        0.5 * (a[0] * b[1] - b[0] * a[1])
+                    })
+                    .sum::<f64>()
+            })
+            .sum()
+    }
+
+    /// Validates the mesh for a surface's domain, and reorients a clockwise mesh.
+    ///
+    /// Checks, in order: nodes and cells present, index range and arity (for
+    /// meshes not built by [`Mesh::from_indices`]), no node repeated in a cell,
+    /// finite coordinates inside the domain, every edge shared by at most two
+    /// cells, consistent orientation of neighbouring cells.
+    pub fn validate(&mut self, domain: &Domain) -> Result<MeshCheck, MeshError> {
+        if self.uv.is_empty() {
+            return Err(MeshError::NoNodes);
+        }
+        if self.cells.is_empty() {
+            return Err(MeshError::NoCells);
+        }
+        let n = self.uv.len();
+        for (node, p) in self.uv.iter().enumerate() {
+            if !p[0].is_finite() || !p[1].is_finite() {
+                return Err(MeshError::NonFinite {
+                    node,
+                    u: p[0],
+                    v: p[1],
+                });
+            }
+            if !domain.contains(*p) {
+                return Err(MeshError::OutsideDomain {
+                    node,
+                    u: p[0],
+                    v: p[1],
+                    domain: *domain,
+                });
+            }
+        }
+        for (ci, c) in self.cells.iter().enumerate() {
+            let nodes = c.nodes();
+            for (k, &a) in nodes.iter().enumerate() {
+                if a >= n {
+                    return Err(MeshError::IndexOutOfRange {
+                        cell: ci,
+                        index: a as i64,
+                        nodes: n,
+                    });
+                }
+                if nodes[..k].contains(&a) {
+                    return Err(MeshError::RepeatedNode { cell: ci, node: a });
+                }
+            }
+        }
+        let mut check = MeshCheck::default();
+        if self.signed_area() < 0.0 {
+            for c in &mut self.cells {
+                *c = c.reversed();
+            }
+            check.reoriented = true;
+        }
+        Topology::build(self)?;
+        check.folded_cells = count_folded(&self.uv, &self.cells);
+        Ok(check)
+    }
+}
+
+/// Edge adjacency and boundary structure of a mesh.
+#[derive(Clone, Debug)]
+pub struct Topology {
+    /// Undirected edges (a < b).
+    pub edges: Vec<[usize; 2]>,
+    /// Edges used by exactly one cell.
+    pub boundary_edges: Vec<[usize; 2]>,
+    /// Edge-connected neighbours of each node, in CSR form: the neighbours of
+    /// node i are `neighbours[neighbour_start[i]..neighbour_start[i + 1]]`, sorted.
+    pub neighbour_start: Vec<usize>,
+    pub neighbours: Vec<usize>,
+    /// True for nodes on a boundary edge.
+    pub on_boundary: Vec<bool>,
+    /// True for nodes no cell uses.
+    pub unused: Vec<bool>,
+}
+
+impl Topology {
+    /// Builds the adjacency; fails on non-manifold or inconsistently oriented edges.
+    pub fn build(mesh: &Mesh) -> Result<Topology, MeshError> {
+        let n = mesh.uv.len();
+        // undirected edge -> (cell using it a->b, cell using it b->a, count)
+        let mut map: HashMap<(usize, usize), EdgeUse> =
+            HashMap::with_capacity(mesh.cells.len() * 2 + 8);
+        for (ci, c) in mesh.cells.iter().enumerate() {
+            for (a, b) in c.edges() {
+                let key = (a.min(b), a.max(b));
+                let e = map.entry(key).or_default();
+                e.count += 1;
+                if e.count > 2 {
+                    return Err(MeshError::NonManifoldEdge {
+                        a: key.0,
+                        b: key.1,
+                        count: e.count,
+                    });
+                }
+                let slot = if a < b {
+                    &mut e.forward
+                } else {
+                    &mut e.backward
+                };
+                if let Some(first) = *slot {
+                    return Err(MeshError::InconsistentOrientation {
+                        a,
+                        b,
+                        first,
+                        second: ci,
+                    });
+                }
+                *slot = Some(ci);
+            }
+        }
+        let mut edges: Vec<[usize; 2]> = map.keys().map(|&(a, b)| [a, b]).collect();
+        edges.sort_unstable();
+        let mut boundary_edges: Vec<[usize; 2]> = map
+            .iter()
+            .filter(|(_, e)| e.count == 1)
+            .map(|(&(a, b), _)| [a, b])
+            .collect();
+        boundary_edges.sort_unstable();
+
+        let mut degree = vec![0usize; n + 1];
+        for &[a, b] in &edges {
+            degree[a] += 1;
+            degree[b] += 1;
+        }
+        let mut neighbour_start = vec![0usize; n + 1];
+        for i in 0..n {
+            neighbour_start[i + 1] = neighbour_start[i] + degree[i];
+        }
+        let mut fill = neighbour_start.clone();
+        let mut neighbours = vec![0usize; neighbour_start[n]];
+        for &[a, b] in &edges {
+            neighbours[fill[a]] = b;
+            fill[a] += 1;
+            neighbours[fill[b]] = a;
+            fill[b] += 1;
+        }
+        for i in 0..n {
+            neighbours[neighbour_start[i]..neighbour_start[i + 1]].sort_unstable();
+        }
+        let mut on_boundary = vec![false; n];
+        for &[a, b] in &boundary_edges {
+            on_boundary[a] = true;
+            on_boundary[b] = true;
+        }
+        let mut unused = vec![true; n];
+        for c in &mesh.cells {
+            for &a in c.nodes() {
+                unused[a] = false;
+            }
+        }
+        Ok(Topology {
+            edges,
+            boundary_edges,
+            neighbour_start,
+            neighbours,
+            on_boundary,
+            unused,
+        })
+    }
+
+    pub fn neighbours_of(&self, node: usize) -> &[usize] {
+        &self.neighbours[self.neighbour_start[node]..self.neighbour_start[node + 1]]
+    }
+
+    /// For each node on the mesh boundary, the edges of the domain rectangle it
+    /// lies on (a corner lies on two); interior nodes lie on none.
+    pub fn domain_edges(&self, mesh: &Mesh, domain: &Domain) -> Vec<DomainEdges> {
+        mesh.uv
+            .iter()
+            .zip(&self.on_boundary)
+            .map(|(p, &b)| {
+                if b {
+                    domain.edges_of(*p)
+                } else {
+                    DomainEdges::default()
+                }
+            })
+            .collect()
+    }
+}
+
+#[derive(Default)]
+struct EdgeUse {
+    forward: Option<usize>,
+    backward: Option<usize>,
+    count: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit() -> Domain {
+        Domain::new(0.0, 1.0, 0.0, 1.0)
+    }
+
+    /// 2 × 2 quads on the unit square.
+    fn small() -> Mesh {
+        let mut uv = vec![];
+        for i in 0..3 {
+            for j in 0..3 {
+                uv.push([i as f64 / 2.0, j as f64 / 2.0]);
+            }
+        }
+        let id = |i: usize, j: usize| i * 3 + j;
+        let mut cells = vec![];
+        for i in 0..2 {
+            for j in 0..2 {
+                cells.push(Cell::Quad([
+                    id(i, j),
+                    id(i + 1, j),
+                    id(i + 1, j + 1),
+                    id(i, j + 1),
+                ]));
+            }
+        }
+        Mesh::new(uv, cells)
+    }
+
+    #[test]
+    fn grid_validates_and_classifies_boundary() {
+        let mut m = small();
+        let check = m.validate(&unit()).unwrap();
+        assert_eq!(
+            check,
+            MeshCheck {
+                reoriented: false,
+                folded_cells: 0
+            }
+        );
+        let t = Topology::build(&m).unwrap();
+        assert_eq!(t.edges.len(), 12);
+        assert_eq!(t.boundary_edges.len(), 8);
+        assert_eq!(t.neighbours_of(4), &[1, 3, 5, 7]);
+        assert!(!t.on_boundary[4]);
+        let de = t.domain_edges(&m, &unit());
+        assert_eq!(de[0].count(), 2); // corner (0, 0)
+        assert!(de[1].u_min && !de[1].on_v_edge()); // (0, 0.5)
+        assert!(!de[4].any());
+    }
+
+    #[test]
+    fn clockwise_mesh_is_reoriented() {
+        let mut m = small();
+        for c in &mut m.cells {
+            *c = c.reversed();
+        }
+        let check = m.validate(&unit()).unwrap();
+        assert!(check.reoriented);
+        assert_eq!(m, small());
+    }
+
+    #[test]
+    fn errors_name_the_fault() {
+        let uv = vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        assert_eq!(
+            Mesh::from_indices(uv.clone(), &[vec![0, 1, 3]]).unwrap_err(),
+            MeshError::IndexOutOfRange {
+                cell: 0,
+                index: 3,
+                nodes: 3
+            }
+        );
+        assert_eq!(
+            Mesh::from_indices(uv.clone(), &[vec![0, 1, 2, 0, 1]]).unwrap_err(),
+            MeshError::CellArity { cell: 0, len: 5 }
+        );
+        let mut m = Mesh::from_indices(uv.clone(), &[vec![0, 1, 1]]).unwrap();
+        assert_eq!(
+            m.validate(&unit()).unwrap_err(),
+            MeshError::RepeatedNode { cell: 0, node: 1 }
+        );
+        let mut m = Mesh::new(
+            vec![[0.0, f64::NAN], [1.0, 0.0], [0.0, 1.0]],
+            vec![Cell::Tri([0, 1, 2])],
+        );
+        assert!(matches!(
+            m.validate(&unit()),
+            Err(MeshError::NonFinite { node: 0, .. })
+        ));
+        let mut m = Mesh::new(
+            vec![[0.0, 0.0], [1.5, 0.0], [0.0, 1.0]],
+            vec![Cell::Tri([0, 1, 2])],
+        );
+        assert!(matches!(
+            m.validate(&unit()),
+            Err(MeshError::OutsideDomain { node: 1, .. })
+        ));
+        let mut m = Mesh::new(uv.clone(), vec![]);
+        assert_eq!(m.validate(&unit()).unwrap_err(), MeshError::NoCells);
+        // two triangles on the same side of edge (0, 1): same direction
+        let mut m = Mesh::new(
+            vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+            vec![Cell::Tri([0, 1, 2]), Cell::Tri([0, 1, 3])],
+        );
+        assert!(matches!(
+            m.validate(&unit()),
+            Err(MeshError::InconsistentOrientation { .. })
+        ));
+    }
+
+    #[test]
+    fn folded_cells_are_counted_not_rejected() {
+        let mut m = small();
+        m.uv[4] = [0.9, 0.9]; // centre node pushed past the far corner's diagonal
+        let check = m.validate(&unit()).unwrap();
+        assert!(check.folded_cells > 0);
+        assert!(!check.reoriented);
+    }
+}

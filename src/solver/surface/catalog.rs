@@ -1,0 +1,208 @@
+//! The built-in surfaces: the paper's test surfaces (same formulas and domains
+//! as the independent checker `mesh_quality.py`) and a few classic ones.
+
+use std::f64::consts::PI;
+
+use super::{Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, jet_of};
+
+/// A surface of the built-in catalog.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Builtin {
+    /// z = 0 on [0, 1]².
+    Plane,
+    /// z = u³ − 3u²v on [−1, 1]² (as printed in the paper).
+    MonkeySaddle,
+    /// z = ½ tanh(80 [1/16 − (u − ½)² − (v − ½)²]) on [0, 1]².
+    Table,
+    /// x = (4 + ½ sin 3v) cos u, y = (4 + ½ sin 3v) sin u, z = v on [0, 2π]², periodic in u.
+    Corrugated,
+    /// x = (cos v cos u, cos v sin u, sin v + u) on [0, 2π] × [−π/2, π/2].
+    Corkscrew,
+    /// The unit sphere, a band away from the poles: v ∈ [−π/3, π/3], periodic in u.
+    Sphere,
+    /// Torus with radii R = 2, r = ½ on [0, 2π]², periodic in u and v.
+    Torus,
+    /// The unit cylinder x = (cos u, sin u, v) on [0, 2π] × [0, 2], periodic in u.
+    Cylinder,
+}
+
+const TORUS_R: f64 = 2.0;
+const TORUS_RR: f64 = 0.5;
+const TABLE_A: f64 = 0.5;
+
+impl Builtin {
+    pub const ALL: [Builtin; 8] = [
+        Builtin::Plane,
+        Builtin::MonkeySaddle,
+        Builtin::Table,
+        Builtin::Corrugated,
+        Builtin::Corkscrew,
+        Builtin::Sphere,
+        Builtin::Torus,
+        Builtin::Cylinder,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Builtin::Plane => "plane",
+            Builtin::MonkeySaddle => "monkey_saddle",
+            Builtin::Table => "table",
+            Builtin::Corrugated => "corrugated",
+            Builtin::Corkscrew => "corkscrew",
+            Builtin::Sphere => "sphere",
+            Builtin::Torus => "torus",
+            Builtin::Cylinder => "cylinder",
+        }
+    }
+
+    /// Looks a surface up by name (`-` and `_` are interchangeable).
+    pub fn from_name(name: &str) -> Option<Builtin> {
+        let name = name.replace('-', "_");
+        Builtin::ALL.into_iter().find(|b| b.name() == name)
+    }
+
+    pub fn formula(self) -> &'static str {
+        match self {
+            Builtin::Plane => "x = (u, v, 0)",
+            Builtin::MonkeySaddle => "x = (u, v, u^3 - 3 u^2 v)",
+            Builtin::Table => "x = (u, v, 0.5 tanh(80 (1/16 - (u - 1/2)^2 - (v - 1/2)^2)))",
+            Builtin::Corrugated => "x = ((4 + 0.5 sin 3v) cos u, (4 + 0.5 sin 3v) sin u, v)",
+            Builtin::Corkscrew => "x = (cos v cos u, cos v sin u, sin v + u)",
+            Builtin::Sphere => "x = (cos v cos u, cos v sin u, sin v)",
+            Builtin::Torus => "x = ((2 + 0.5 cos v) cos u, (2 + 0.5 cos v) sin u, 0.5 sin v)",
+            Builtin::Cylinder => "x = (cos u, sin u, v)",
+        }
+    }
+
+    pub fn domain(self) -> Domain {
+        match self {
+            Builtin::Plane | Builtin::Table => Domain::new(0.0, 1.0, 0.0, 1.0),
+            Builtin::MonkeySaddle => Domain::new(-1.0, 1.0, -1.0, 1.0),
+            Builtin::Corrugated | Builtin::Torus => Domain::new(0.0, 2.0 * PI, 0.0, 2.0 * PI),
+            Builtin::Corkscrew => Domain::new(0.0, 2.0 * PI, -PI / 2.0, PI / 2.0),
+            Builtin::Sphere => Domain::new(0.0, 2.0 * PI, -PI / 3.0, PI / 3.0),
+            Builtin::Cylinder => Domain::new(0.0, 2.0 * PI, 0.0, 2.0),
+        }
+    }
+
+    pub fn periodic_flags(self) -> [bool; 2] {
+        match self {
+            Builtin::Corrugated | Builtin::Sphere | Builtin::Cylinder => [true, false],
+            Builtin::Torus => [true, true],
+            _ => [false, false],
+        }
+    }
+
+    /// Graphs z = f(u, v).
+    pub fn is_explicit(self) -> bool {
+        matches!(
+            self,
+            Builtin::Plane | Builtin::MonkeySaddle | Builtin::Table
+        )
+    }
+}
+
+impl ParametricMap for Builtin {
+    fn eval<D: Scalar>(&self, u: D, v: D) -> [D; 3] {
+        match self {
+            Builtin::Plane => [u, v, D::zero()],
+            Builtin::MonkeySaddle => [u, v, u * u * u - u * u * v * 3.0],
+            Builtin::Table => {
+                let du = u - 0.5;
+                let dv = v - 0.5;
+                let arg = (-(du * du) - dv * dv + 1.0 / 16.0) * 80.0;
+                [u, v, arg.tanh() * TABLE_A]
+            }
+            Builtin::Corrugated => {
+                let r = (v * 3.0).sin() * 0.5 + 4.0;
+                [r * u.cos(), r * u.sin(), v]
+            }
+            Builtin::Corkscrew => [v.cos() * u.cos(), v.cos() * u.sin(), v.sin() + u],
+            Builtin::Sphere => [v.cos() * u.cos(), v.cos() * u.sin(), v.sin()],
+            Builtin::Torus => {
+                let r = v.cos() * TORUS_RR + TORUS_R;
+                [r * u.cos(), r * u.sin(), v.sin() * TORUS_RR]
+            }
+            Builtin::Cylinder => [u.cos(), u.sin(), v],
+        }
+    }
+}
+
+impl Surface for Builtin {
+    fn domain(&self) -> Domain {
+        Builtin::domain(*self)
+    }
+    fn periodic(&self) -> [bool; 2] {
+        self.periodic_flags()
+    }
+    fn position(&self, u: f64, v: f64) -> [f64; 3] {
+        self.eval(u, v)
+    }
+    fn jet(&self, u: f64, v: f64) -> Jet {
+        jet_of(self, u, v)
+    }
+    fn info(&self) -> SurfaceInfo {
+        let [pu, pv] = self.periodic_flags();
+        SurfaceInfo {
+            name: self.name().to_string(),
+            formula: self.formula().to_string(),
+            domain: Builtin::domain(*self).as_array(),
+            periodic_u: pu,
+            periodic_v: pv,
+            explicit: self.is_explicit(),
+        }
+    }
+}
+
+/// The whole built-in catalog, for listings.
+pub fn catalog() -> Vec<SurfaceInfo> {
+    Builtin::ALL.iter().map(|b| b.info()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for b in Builtin::ALL {
+            assert_eq!(Builtin::from_name(b.name()), Some(b));
+        }
+        assert_eq!(
+            Builtin::from_name("monkey-saddle"),
+            Some(Builtin::MonkeySaddle)
+        );
+        assert_eq!(Builtin::from_name("klein_bottle"), None);
+    }
+
+    #[test]
+    fn corkscrew_matches_formula() {
+        let (u, v) = (1.1_f64, 0.4_f64);
+        let x = Builtin::Corkscrew.position(u, v);
+        assert!((x[0] - v.cos() * u.cos()).abs() < 1e-15);
+        assert!((x[2] - (v.sin() + u)).abs() < 1e-15);
+        let j = Builtin::Corkscrew.jet(u, v);
+        // x_u = (-cos v sin u, cos v cos u, 1)
+        assert!((j.xu[0] + v.cos() * u.sin()).abs() < 1e-15);
+        assert!((j.xu[2] - 1.0).abs() < 1e-15);
+        // x_vv = (-cos v cos u, -cos v sin u, -sin v)
+        assert!((j.xvv[2] + v.sin()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn table_height_gradient_is_exact() {
+        let (u, v) = (0.62_f64, 0.41_f64);
+        let g = Builtin::Table.height_gradient(u, v);
+        let arg = 80.0 * (1.0 / 16.0 - (u - 0.5).powi(2) - (v - 0.5).powi(2));
+        let sech2 = 1.0 / arg.cosh().powi(2);
+        assert!((g[0] - 0.5 * sech2 * 80.0 * -2.0 * (u - 0.5)).abs() < 1e-12);
+        assert!((g[1] - 0.5 * sech2 * 80.0 * -2.0 * (v - 0.5)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn every_builtin_is_regular_on_its_domain() {
+        for b in Builtin::ALL {
+            super::super::check_regular(&b, 33).unwrap_or_else(|e| panic!("{}: {e}", b.name()));
+        }
+    }
+}
