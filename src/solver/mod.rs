@@ -1,11 +1,213 @@
 //! The solver core: Laplace–Beltrami target-metric adaptation of surface meshes
 //! (Hansen & Zardecki, J. Comput. Phys. 2007).
 //!
-//! Pure and synchronous: no I/O, no async. It takes a mesh in the (u, v)
-//! parameter domain, a surface x(u, v) and parameters, and returns the adapted
-//! mesh with a quality report, telling a [`picard::Progress`] observer about
-//! each iteration (which may also cancel the run).
+//! Pure and synchronous: no I/O, no async. [`adapt`] takes a mesh in the
+//! (u, v) parameter domain, a surface x(u, v) and [`Params`], and returns the
+//! adapted mesh with a quality [`Report`], telling a [`Progress`] observer
+//! about each iteration (the observer may cancel). Nodes move in (u, v) only,
+//! so they stay exactly on the surface. All types are `Send`.
 
+pub mod assembly;
+pub mod boundary;
+pub mod linear;
 pub mod mesh;
 pub mod metric;
+pub mod picard;
+pub mod quality;
 pub mod surface;
+pub mod target_metric;
+
+use serde::{Deserialize, Serialize};
+
+pub use assembly::Quadrature;
+pub use boundary::BoundaryCondition;
+pub use mesh::{Cell, Mesh, MeshError};
+pub use picard::{
+    Control, IterationInfo, IterationRecord, NoProgress, Progress, StopReason, StopRule,
+};
+pub use quality::{CellQuality, QualitySummary};
+pub use surface::{Surface, SurfaceInfo};
+pub use target_metric::TargetMetric;
+
+/// The parameters of one adaptation. Every field has a default
+/// ([`Params::default`]); see [`picard`] for the stop rules.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Params {
+    /// Dilatation parameter λ² (Eq. 32), ≥ 0: the weight of the surface's
+    /// driving terms. 0 smooths the mesh in (u, v) only.
+    pub lambda2: f64,
+    /// The target metric (default `coarse`).
+    pub metric: TargetMetric,
+    /// Weight c of the quadratic target-metric term (the paper: −0.001 on the table).
+    pub c: f64,
+    /// How boundary nodes move (default `sliding`).
+    pub boundary: BoundaryCondition,
+    /// Upper bound on Picard iterations (default 1000).
+    pub max_iterations: usize,
+    /// Displacement tolerance in (u, v) units (default 1e-9).
+    pub tolerance: f64,
+    /// Stop rule (default `best`).
+    pub stop: StopRule,
+    /// `best`: iterations without improvement before stopping (default 50).
+    pub patience: usize,
+    /// Gauss rule for quadrilaterals (default 2 × 2).
+    pub quadrature: Quadrature,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self {
+            lambda2: DEFAULT_LAMBDA2,
+            metric: TargetMetric::Coarse,
+            c: -0.001,
+            boundary: BoundaryCondition::Sliding,
+            max_iterations: 1000,
+            tolerance: 1e-9,
+            stop: StopRule::Best,
+            patience: 50,
+            quadrature: Quadrature::Gauss2,
+        }
+    }
+}
+
+/// Default λ².
+pub const DEFAULT_LAMBDA2: f64 = 0.002;
+
+impl Params {
+    /// Checks every field; the error names the field.
+    pub fn validate(&self) -> Result<(), SolveError> {
+        let bad = |field: &'static str, message: String| Err(SolveError::Param { field, message });
+        if !self.lambda2.is_finite() || self.lambda2 < 0.0 {
+            return bad(
+                "lambda2",
+                format!("must be a finite number ≥ 0, got {}", self.lambda2),
+            );
+        }
+        if !self.c.is_finite() {
+            return bad("c", format!("must be a finite number, got {}", self.c));
+        }
+        if self.max_iterations == 0 {
+            return bad("max_iterations", "must be at least 1".into());
+        }
+        if !self.tolerance.is_finite() || self.tolerance < 0.0 {
+            return bad(
+                "tolerance",
+                format!("must be a finite number ≥ 0, got {}", self.tolerance),
+            );
+        }
+        if self.patience == 0 {
+            return bad("patience", "must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// How many threads the solver may use (an explicit argument, as in faer).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Parallelism {
+    /// One thread.
+    Sequential,
+    /// A pool of this many threads; 0 means one per core.
+    Threads(usize),
+}
+
+/// Sizes and counts of the linear algebra, for the report.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SolverStats {
+    /// Free unknowns for u and for v.
+    pub unknowns: [usize; 2],
+    /// Cholesky factorisations per iteration (1 when u and v share the free set).
+    pub factorisations: usize,
+    pub matrix_nnz: usize,
+    pub factor_nnz: usize,
+    /// Colours of the parallel assembly.
+    pub colours: usize,
+    pub threads: usize,
+}
+
+/// What an adaptation reports.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub surface: SurfaceInfo,
+    pub params: Params,
+    pub nodes: usize,
+    pub cells: usize,
+    /// The input mesh was clockwise and its cells were reversed.
+    pub reoriented: bool,
+    pub initial: QualitySummary,
+    #[serde(rename = "final")]
+    pub final_quality: QualitySummary,
+    /// Picard iterations run.
+    pub iterations: usize,
+    /// The iteration whose nodes were returned (0: the input).
+    pub returned_iteration: usize,
+    pub stop_reason: StopReason,
+    /// Iterations whose step was damped to avoid a new fold.
+    pub damped_steps: usize,
+    pub history: Vec<IterationRecord>,
+    pub seconds: f64,
+    pub solver: SolverStats,
+}
+
+/// The adapted mesh, its positions x(u, v), the report and per-cell quality.
+#[derive(Clone, Debug)]
+pub struct Adapted {
+    pub mesh: Mesh,
+    pub xyz: Vec<[f64; 3]>,
+    pub report: Report,
+    pub cell_quality: Vec<CellQuality>,
+}
+
+/// Why an adaptation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    #[error("parameter {field}: {message}")]
+    Param {
+        field: &'static str,
+        message: String,
+    },
+    #[error("mesh: {0}")]
+    Mesh(#[from] MeshError),
+    #[error("assembly: {0}")]
+    Assembly(#[from] assembly::AssemblyError),
+    #[error("linear solve: {0}")]
+    Linear(#[from] linear::LinearError),
+    #[error("iteration {iteration} produced non-finite node coordinates")]
+    NotFinite { iteration: usize },
+    #[error("cancelled at iteration {iteration}")]
+    Cancelled { iteration: usize },
+    #[error("could not start the solver's threads: {0}")]
+    Threads(String),
+}
+
+/// Adapts `mesh` on `surface` (validates the mesh and the parameters first).
+///
+/// The mesh must lie in the surface's domain, cells counter-clockwise (a
+/// mesh clockwise as a whole is reoriented; see [`mesh`]).
+pub fn adapt(
+    mesh: &Mesh,
+    surface: &dyn Surface,
+    params: &Params,
+    parallelism: Parallelism,
+    progress: &mut dyn Progress,
+) -> Result<Adapted, SolveError> {
+    params.validate()?;
+    let mut mesh = mesh.clone();
+    let check = mesh.validate(&surface.domain())?;
+    let threads = match parallelism {
+        Parallelism::Sequential => 1,
+        Parallelism::Threads(0) => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        Parallelism::Threads(n) => n,
+    };
+    let par = if threads > 1 {
+        faer::Par::rayon(threads)
+    } else {
+        faer::Par::Seq
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| SolveError::Threads(e.to_string()))?;
+    pool.install(|| picard::run(&mesh, check.reoriented, surface, params, par, progress))
+}

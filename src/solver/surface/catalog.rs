@@ -192,7 +192,7 @@ mod tests {
     #[test]
     fn table_height_gradient_is_exact() {
         let (u, v) = (0.62_f64, 0.41_f64);
-        let g = Builtin::Table.height_gradient(u, v);
+        let g = super::super::height_gradient(&Builtin::Table.jet(u, v));
         let arg = 80.0 * (1.0 / 16.0 - (u - 0.5).powi(2) - (v - 0.5).powi(2));
         let sech2 = 1.0 / arg.cosh().powi(2);
         assert!((g[0] - 0.5 * sech2 * 80.0 * -2.0 * (u - 0.5)).abs() < 1e-12);

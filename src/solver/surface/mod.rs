@@ -10,7 +10,7 @@
 pub mod catalog;
 
 use num_dual::{DualNum, HyperDual64};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 pub use catalog::{Builtin, catalog};
 
@@ -155,8 +155,16 @@ pub fn jet_of<M: ParametricMap + ?Sized>(map: &M, u: f64, v: f64) -> Jet {
     }
 }
 
+/// The gradient (z_u, z_v) of the height z(u, v) from a jet, used by the
+/// quadratic target metric (METHOD.md: h_quad = c [f_u², f_u f_v; f_u f_v, f_v²]
+/// for z = f(u, v)). For a graph it is exactly (f_u, f_v).
+#[inline]
+pub fn height_gradient(jet: &Jet) -> [f64; 2] {
+    [jet.xu[2], jet.xv[2]]
+}
+
 /// What a client may want to know about a surface: its name, formula, domain.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SurfaceInfo {
     pub name: String,
     pub formula: String,
@@ -183,13 +191,6 @@ pub trait Surface: Send + Sync {
     fn jet(&self, u: f64, v: f64) -> Jet;
     /// Name, formula and flags, for reports and the catalog.
     fn info(&self) -> SurfaceInfo;
-    /// The gradient (z_u, z_v) of the height z(u, v), used by the quadratic
-    /// target metric (METHOD.md: h_quad = c [f_u², f_u f_v; f_u f_v, f_v²] for
-    /// z = f(u, v)). For a graph it is exactly (f_u, f_v).
-    fn height_gradient(&self, u: f64, v: f64) -> [f64; 2] {
-        let j = self.jet(u, v);
-        [j.xu[2], j.xv[2]]
-    }
 }
 
 /// Why a surface could not be built or evaluated.

@@ -1,0 +1,657 @@
+//! Finite-element assembly of the grid equations (paper Eqs. 19–20, 25–27).
+//!
+//! Weak form per coordinate u^i (METHOD.md):
+//! Σ_n K_mn a_n^i = −λ² f_m^i with
+//! K_mn = ∫ ∂φ_m/∂ξ^α √g g^{αβ} ∂φ_n/∂ξ^β dξ and f_m^i = ∫ φ_m F^i √g dξ,
+//! integrated over each element's master coordinates with the target metric g
+//! of [`super::target_metric`]. Bilinear quadrilaterals use a 2 × 2 (or 3 × 3)
+//! Gauss rule on [−1, 1]²; linear triangles a 3-point rule of degree 2 on the
+//! unit triangle. K is the same for both coordinates; f has one column each.
+//!
+//! The sparsity pattern (compressed rows over all nodes) and each cell's slots
+//! in it are built once; every iteration refills the values in place. Cells
+//! are greedily coloured so that no two cells of one colour share a node; the
+//! cells of a colour are assembled in parallel (rayon), colours one after the
+//! other. Each matrix entry therefore receives its contributions in the same
+//! order whatever the number of threads, and the result is bit-for-bit
+//! independent of the thread count.
+
+use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::mesh::{Cell, Mesh};
+use super::metric::{MetricError, metric_terms};
+use super::surface::{Surface, height_gradient};
+use super::target_metric::{Diffusion, TargetError, TargetMetric, diffusion};
+
+/// Gauss rule for quadrilaterals.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Quadrature {
+    /// 2 × 2 Gauss points (the default; exact for K on parallelograms).
+    #[default]
+    Gauss2,
+    /// 3 × 3 Gauss points.
+    Gauss3,
+}
+
+/// One quadrature point of a master element: weight, shape values and
+/// shape gradients with respect to (ξ, η).
+#[derive(Clone, Copy, Debug)]
+struct Point<const K: usize> {
+    w: f64,
+    phi: [f64; K],
+    dphi: [[f64; 2]; K],
+}
+
+/// Bilinear shape functions on [−1, 1]², nodes counter-clockwise from (−1, −1).
+fn quad_point(xi: f64, eta: f64, w: f64) -> Point<4> {
+    let s = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
+    let mut p = Point {
+        w,
+        phi: [0.0; 4],
+        dphi: [[0.0; 2]; 4],
+    };
+    for (k, &(a, b)) in s.iter().enumerate() {
+        p.phi[k] = 0.25 * (1.0 + a * xi) * (1.0 + b * eta);
+        p.dphi[k] = [0.25 * a * (1.0 + b * eta), 0.25 * b * (1.0 + a * xi)];
+    }
+    p
+}
+
+fn quad_rule(q: Quadrature) -> Vec<Point<4>> {
+    let (x, w): (Vec<f64>, Vec<f64>) = match q {
+        Quadrature::Gauss2 => {
+            let a = 1.0 / 3f64.sqrt();
+            (vec![-a, a], vec![1.0, 1.0])
+        }
+        Quadrature::Gauss3 => {
+            let a = (3.0f64 / 5.0).sqrt();
+            (vec![-a, 0.0, a], vec![5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0])
+        }
+    };
+    let mut pts = vec![];
+    for (i, &xi) in x.iter().enumerate() {
+        for (j, &eta) in x.iter().enumerate() {
+            pts.push(quad_point(xi, eta, w[i] * w[j]));
+        }
+    }
+    pts
+}
+
+/// Linear shape functions on the unit triangle (0,0), (1,0), (0,1), with the
+/// 3-point interior rule of degree 2 (weights 1/6).
+fn tri_rule() -> Vec<Point<3>> {
+    [
+        (1.0 / 6.0, 1.0 / 6.0),
+        (2.0 / 3.0, 1.0 / 6.0),
+        (1.0 / 6.0, 2.0 / 3.0),
+    ]
+    .iter()
+    .map(|&(xi, eta)| Point {
+        w: 1.0 / 6.0,
+        phi: [1.0 - xi - eta, xi, eta],
+        dphi: [[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]],
+    })
+    .collect()
+}
+
+/// What fails inside the assembly, with the cell it failed in.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum AssemblyError {
+    #[error("cell {cell}: {source}")]
+    Target { cell: usize, source: TargetError },
+    #[error("cell {cell}: {source}")]
+    Metric { cell: usize, source: MetricError },
+}
+
+/// The parameters the element integrals depend on.
+#[derive(Clone, Copy, Debug)]
+pub struct ElementParams {
+    pub metric: TargetMetric,
+    /// Weight c of the quadratic term.
+    pub c: f64,
+    /// Whether the driving term f is needed (λ² ≠ 0).
+    pub driving: bool,
+    pub quadrature: Quadrature,
+}
+
+/// The element stiffness matrix and driving vectors of one cell.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Element {
+    pub k: [[f64; 4]; 4],
+    pub f: [[f64; 4]; 2],
+}
+
+struct Rules {
+    quad: Vec<Point<4>>,
+    tri: Vec<Point<3>>,
+}
+
+/// Integrates one element. `cur` are the element's current vertices (they
+/// place the quadrature points on the surface), `reference` the vertices of
+/// its reference element. If the reference element is degenerate at a point,
+/// the element's own vertices are used instead (documented fallback of the
+/// coarse-grained metric); if those are degenerate too, the cell is reported.
+fn integrate<const K: usize>(
+    rule: &[Point<K>],
+    cur: &[[f64; 2]; K],
+    reference: &[[f64; 2]; K],
+    surface: &dyn Surface,
+    p: &ElementParams,
+) -> Result<Element, AssemblyError> {
+    let mut e = Element::default();
+    for q in rule {
+        let mut jac = [[0.0; 2]; 2];
+        let mut jac_cur = [[0.0; 2]; 2];
+        let mut pos = [0.0; 2];
+        for n in 0..K {
+            for i in 0..2 {
+                for a in 0..2 {
+                    jac[i][a] += reference[n][i] * q.dphi[n][a];
+                    jac_cur[i][a] += cur[n][i] * q.dphi[n][a];
+                }
+                pos[i] += q.phi[n] * cur[n][i];
+            }
+        }
+        let jet = (p.driving || p.metric.is_quadratic()).then(|| surface.jet(pos[0], pos[1]));
+        let quadratic = match (&jet, p.metric.is_quadratic()) {
+            (Some(j), true) => Some((p.c, height_gradient(j))),
+            _ => None,
+        };
+        let d: Diffusion = match diffusion(jac, quadratic) {
+            Ok(d) => d,
+            Err(TargetError::Degenerate { .. }) => {
+                diffusion(jac_cur, quadratic).map_err(|source| AssemblyError::Target {
+                    cell: usize::MAX,
+                    source,
+                })?
+            }
+            Err(source) => {
+                return Err(AssemblyError::Target {
+                    cell: usize::MAX,
+                    source,
+                });
+            }
+        };
+        let [a11, a12, a22] = d.tensor;
+        let mut flux = [[0.0; 2]; K];
+        for n in 0..K {
+            let g = q.dphi[n];
+            flux[n] = [a11 * g[0] + a12 * g[1], a12 * g[0] + a22 * g[1]];
+        }
+        for m in 0..K {
+            let g = q.dphi[m];
+            for n in 0..K {
+                e.k[m][n] += q.w * (g[0] * flux[n][0] + g[1] * flux[n][1]);
+            }
+        }
+        if p.driving {
+            let jet = jet.expect("evaluated when driving");
+            let mt = metric_terms(&jet).map_err(|source| AssemblyError::Metric {
+                cell: usize::MAX,
+                source: match source {
+                    MetricError::Singular { det, .. } => MetricError::Singular {
+                        u: pos[0],
+                        v: pos[1],
+                        det,
+                    },
+                    MetricError::NotFinite { .. } => MetricError::NotFinite {
+                        u: pos[0],
+                        v: pos[1],
+                    },
+                },
+            })?;
+            for m in 0..K {
+                let s = q.w * q.phi[m] * d.sqrt_g;
+                e.f[0][m] += s * mt.beltrami[0];
+                e.f[1][m] += s * mt.beltrami[1];
+            }
+        }
+    }
+    Ok(e)
+}
+
+fn gather<const K: usize>(uv: &[[f64; 2]], nodes: &[usize]) -> [[f64; 2]; K] {
+    std::array::from_fn(|k| uv[nodes[k]])
+}
+
+/// Stride of the per-cell slot table (room for a 4 × 4 element matrix).
+const SLOT_STRIDE: usize = 16;
+/// Colours at most; cells that would need more are assembled one by one.
+const MAX_COLOURS: usize = 64;
+
+/// The fixed sparsity pattern of K (compressed rows over all nodes, columns
+/// sorted), each cell's slots in it, the cell colouring, and the values.
+pub struct Assembly {
+    /// Row starts: the entries of row i are `row_start[i]..row_start[i + 1]`.
+    pub row_start: Vec<usize>,
+    /// Column of each entry.
+    pub col: Vec<usize>,
+    /// K's values, one per entry (bits of f64; see the module doc).
+    values: Vec<AtomicU64>,
+    /// f for both coordinates, one per node.
+    rhs: [Vec<AtomicU64>; 2],
+    slots: Vec<u32>,
+    colours: Vec<Vec<usize>>,
+    rules: Rules,
+}
+
+impl std::fmt::Debug for Assembly {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Assembly")
+            .field("nodes", &(self.row_start.len() - 1))
+            .field("nnz", &self.col.len())
+            .field("colours", &self.colours.len())
+            .finish()
+    }
+}
+
+#[inline]
+fn add(a: &AtomicU64, x: f64) {
+    // Race-free: within one colour no two cells touch the same entry.
+    a.store((f64::from_bits(a.load(Relaxed)) + x).to_bits(), Relaxed);
+}
+
+impl Assembly {
+    /// Builds the pattern, the slot table and the colouring for a mesh.
+    pub fn new(mesh: &Mesh, quadrature: Quadrature) -> Self {
+        let n = mesh.uv.len();
+        // node -> cells
+        let mut deg = vec![0usize; n + 1];
+        for c in &mesh.cells {
+            for &a in c.nodes() {
+                deg[a + 1] += 1;
+            }
+        }
+        for i in 0..n {
+            deg[i + 1] += deg[i];
+        }
+        let mut fill = deg.clone();
+        let mut node_cells = vec![0usize; deg[n]];
+        for (ci, c) in mesh.cells.iter().enumerate() {
+            for &a in c.nodes() {
+                node_cells[fill[a]] = ci;
+                fill[a] += 1;
+            }
+        }
+        // rows: every node sharing a cell with i (including i itself)
+        let rows: Vec<Vec<usize>> = (0..n)
+            .into_par_iter()
+            .map(|i| {
+                let mut r: Vec<usize> = node_cells[deg[i]..deg[i + 1]]
+                    .iter()
+                    .flat_map(|&c| mesh.cells[c].nodes().iter().copied())
+                    .collect();
+                r.push(i);
+                r.sort_unstable();
+                r.dedup();
+                r
+            })
+            .collect();
+        let mut row_start = Vec::with_capacity(n + 1);
+        row_start.push(0);
+        for r in &rows {
+            row_start.push(row_start.last().unwrap() + r.len());
+        }
+        let col: Vec<usize> = rows.into_iter().flatten().collect();
+        assert!(
+            col.len() < u32::MAX as usize,
+            "matrix too large for 32-bit slots"
+        );
+        let mut slots = vec![u32::MAX; mesh.cells.len() * SLOT_STRIDE];
+        slots
+            .par_chunks_mut(SLOT_STRIDE)
+            .zip(&mesh.cells)
+            .for_each(|(s, c)| {
+                let nodes = c.nodes();
+                let k = nodes.len();
+                for a in 0..k {
+                    let row = &col[row_start[nodes[a]]..row_start[nodes[a] + 1]];
+                    for b in 0..k {
+                        let pos = row
+                            .binary_search(&nodes[b])
+                            .expect("pattern holds the cell");
+                        s[a * k + b] = (row_start[nodes[a]] + pos) as u32;
+                    }
+                }
+            });
+        let colours = colour_cells(&mesh.cells, n);
+        let zeros = |len: usize| (0..len).map(|_| AtomicU64::new(0)).collect::<Vec<_>>();
+        Assembly {
+            values: zeros(col.len()),
+            rhs: [zeros(n), zeros(n)],
+            row_start,
+            col,
+            slots,
+            colours,
+            rules: Rules {
+                quad: quad_rule(quadrature),
+                tri: tri_rule(),
+            },
+        }
+    }
+
+    pub fn nnz(&self) -> usize {
+        self.col.len()
+    }
+
+    pub fn colour_count(&self) -> usize {
+        self.colours.len()
+    }
+
+    /// Refills K and f for the current positions `uv` and reference vertices.
+    pub fn assemble(
+        &mut self,
+        cells: &[Cell],
+        uv: &[[f64; 2]],
+        reference: &[[f64; 2]],
+        surface: &dyn Surface,
+        params: &ElementParams,
+    ) -> Result<(), AssemblyError> {
+        self.values.par_iter().for_each(|a| a.store(0, Relaxed));
+        for r in &self.rhs {
+            r.par_iter().for_each(|a| a.store(0, Relaxed));
+        }
+        let this = &*self;
+        for colour in &this.colours {
+            colour.par_iter().try_for_each(|&ci| {
+                let cell = &cells[ci];
+                let nodes = cell.nodes();
+                let e = match cell {
+                    Cell::Quad(_) => integrate::<4>(
+                        &this.rules.quad,
+                        &gather(uv, nodes),
+                        &gather(reference, nodes),
+                        surface,
+                        params,
+                    ),
+                    Cell::Tri(_) => integrate::<3>(
+                        &this.rules.tri,
+                        &gather(uv, nodes),
+                        &gather(reference, nodes),
+                        surface,
+                        params,
+                    ),
+                }
+                .map_err(|e| with_cell(e, ci))?;
+                let k = nodes.len();
+                let s = &this.slots[ci * SLOT_STRIDE..];
+                for a in 0..k {
+                    for b in 0..k {
+                        add(&this.values[s[a * k + b] as usize], e.k[a][b]);
+                    }
+                    if params.driving {
+                        add(&this.rhs[0][nodes[a]], e.f[0][a]);
+                        add(&this.rhs[1][nodes[a]], e.f[1][a]);
+                    }
+                }
+                Ok(())
+            })?;
+        }
+        Ok(())
+    }
+
+    /// K's value at entry `slot`.
+    #[inline]
+    pub fn value(&self, slot: usize) -> f64 {
+        f64::from_bits(self.values[slot].load(Relaxed))
+    }
+
+    /// f^i at node `node` (i = 0 for u, 1 for v), without the factor λ².
+    #[inline]
+    pub fn driving(&self, coord: usize, node: usize) -> f64 {
+        f64::from_bits(self.rhs[coord][node].load(Relaxed))
+    }
+
+    /// The slot of entry (row, col), if it is in the pattern.
+    pub fn slot(&self, row: usize, col: usize) -> Option<usize> {
+        let r = &self.col[self.row_start[row]..self.row_start[row + 1]];
+        r.binary_search(&col).ok().map(|p| self.row_start[row] + p)
+    }
+
+    /// y = K x over all nodes (for tests and residuals).
+    pub fn multiply(&self, x: &[f64]) -> Vec<f64> {
+        (0..self.row_start.len() - 1)
+            .into_par_iter()
+            .map(|i| {
+                (self.row_start[i]..self.row_start[i + 1])
+                    .map(|s| self.value(s) * x[self.col[s]])
+                    .sum()
+            })
+            .collect()
+    }
+}
+
+fn with_cell(e: AssemblyError, cell: usize) -> AssemblyError {
+    match e {
+        AssemblyError::Target { source, .. } => AssemblyError::Target { cell, source },
+        AssemblyError::Metric { source, .. } => AssemblyError::Metric { cell, source },
+    }
+}
+
+/// Greedy colouring: each cell takes the lowest colour not used by any cell
+/// that shares one of its nodes. Cells that would need more than
+/// [`MAX_COLOURS`] go to a last group of single-cell colours.
+fn colour_cells(cells: &[Cell], nodes: usize) -> Vec<Vec<usize>> {
+    let mut used = vec![0u64; nodes];
+    let mut colours: Vec<Vec<usize>> = vec![];
+    let mut overflow = vec![];
+    for (ci, c) in cells.iter().enumerate() {
+        let mask = c.nodes().iter().fold(0u64, |m, &a| m | used[a]);
+        let k = (!mask).trailing_zeros() as usize;
+        if k >= MAX_COLOURS {
+            overflow.push(ci);
+            continue;
+        }
+        for &a in c.nodes() {
+            used[a] |= 1 << k;
+        }
+        if colours.len() <= k {
+            colours.resize(k + 1, vec![]);
+        }
+        colours[k].push(ci);
+    }
+    colours.extend(overflow.into_iter().map(|c| vec![c]));
+    colours
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::mesh::Topology;
+    use crate::solver::surface::{Builtin, Domain};
+    use crate::solver::target_metric::reference_positions;
+
+    fn grid(nu: usize, nv: usize, d: Domain, tri: bool) -> Mesh {
+        let mut uv = vec![];
+        for i in 0..nu {
+            for j in 0..nv {
+                uv.push([
+                    d.u0 + d.width() * i as f64 / (nu - 1) as f64,
+                    d.v0 + d.height() * j as f64 / (nv - 1) as f64,
+                ]);
+            }
+        }
+        let id = |i: usize, j: usize| i * nv + j;
+        let mut cells = vec![];
+        for i in 0..nu - 1 {
+            for j in 0..nv - 1 {
+                let (a, b, c, dd) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+                if tri {
+                    cells.push(Cell::Tri([a, b, dd]));
+                    cells.push(Cell::Tri([b, c, dd]));
+                } else {
+                    cells.push(Cell::Quad([a, b, c, dd]));
+                }
+            }
+        }
+        Mesh::new(uv, cells)
+    }
+
+    fn params(metric: TargetMetric) -> ElementParams {
+        ElementParams {
+            metric,
+            c: 0.0,
+            driving: true,
+            quadrature: Quadrature::Gauss2,
+        }
+    }
+
+    #[test]
+    fn unit_square_quad_stiffness_is_the_laplacian() {
+        // the classic bilinear Laplacian element on a square: diagonal 2/3,
+        // edge neighbours −1/6, opposite corner −1/3
+        let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
+        let e = integrate::<4>(
+            &quad_rule(Quadrature::Gauss2),
+            &sq,
+            &sq,
+            &Builtin::Plane,
+            &params(TargetMetric::Euclidean),
+        )
+        .unwrap();
+        let close = |a: f64, b: f64| assert!((a - b).abs() < 1e-14, "{a} vs {b}");
+        close(e.k[0][0], 2.0 / 3.0);
+        close(e.k[0][1], -1.0 / 6.0);
+        close(e.k[0][2], -1.0 / 3.0);
+        close(e.k[0][3], -1.0 / 6.0);
+        for m in 0..4 {
+            close(e.k[m].iter().sum::<f64>(), 0.0);
+        }
+    }
+
+    #[test]
+    fn triangle_stiffness_is_cotangent_laplacian() {
+        // right triangle (0,0), (1,0), (0,1): K = ½ [[2,−1,−1],[−1,1,0],[−1,0,1]]
+        let t = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let e = integrate::<3>(
+            &tri_rule(),
+            &t,
+            &t,
+            &Builtin::Plane,
+            &params(TargetMetric::Euclidean),
+        )
+        .unwrap();
+        let want = [[1.0, -0.5, -0.5], [-0.5, 0.5, 0.0], [-0.5, 0.0, 0.5]];
+        for m in 0..3 {
+            for n in 0..3 {
+                assert!((e.k[m][n] - want[m][n]).abs() < 1e-14);
+            }
+        }
+    }
+
+    /// With the euclidean target the current mesh is harmonic: K u = 0 at interior nodes.
+    #[test]
+    fn euclidean_target_is_a_fixed_point() {
+        for tri in [false, true] {
+            let d = Builtin::Corkscrew.domain();
+            let mut mesh = grid(9, 7, d, tri);
+            // distort the interior smoothly
+            for p in mesh.uv.iter_mut() {
+                let (s, t) = ((p[0] - d.u0) / d.width(), (p[1] - d.v0) / d.height());
+                p[0] += 0.2 * (std::f64::consts::PI * s).sin() * (std::f64::consts::PI * t).sin();
+            }
+            let topo = Topology::build(&mesh).unwrap();
+            let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
+            asm.assemble(
+                &mesh.cells,
+                &mesh.uv,
+                &mesh.uv,
+                &Builtin::Corkscrew,
+                &params(TargetMetric::Euclidean),
+            )
+            .unwrap();
+            for c in 0..2 {
+                let x: Vec<f64> = mesh.uv.iter().map(|p| p[c]).collect();
+                let r = asm.multiply(&x);
+                for i in 0..mesh.uv.len() {
+                    if !topo.on_boundary[i] {
+                        assert!(r[i].abs() < 1e-12, "tri={tri} node {i} coord {c}: {}", r[i]);
+                    }
+                }
+            }
+        }
+    }
+
+    /// f = ∫ φ F √g: on the corkscrew (F = sin v, G = −sin 2v) with the
+    /// euclidean target on a uniform grid of the unit square, Σ_m f_m is the
+    /// integral of F over the square (the shape functions sum to one).
+    #[test]
+    fn driving_term_integrates_beltrami_differential() {
+        let d = Domain::new(0.0, 1.0, 0.0, 1.0);
+        let mesh = grid(11, 11, d, false);
+        let p = ElementParams {
+            quadrature: Quadrature::Gauss3,
+            ..params(TargetMetric::Euclidean)
+        };
+        let mut asm3 = Assembly::new(&mesh, Quadrature::Gauss3);
+        asm3.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &Builtin::Corkscrew, &p)
+            .unwrap();
+        // ∫_0^1 ∫_0^1 sin v du dv = 1 − cos 1 ; ∫∫ −sin 2v = (cos 2 − 1)/2
+        let total_f: f64 = (0..mesh.uv.len()).map(|i| asm3.driving(0, i)).sum();
+        let total_g: f64 = (0..mesh.uv.len()).map(|i| asm3.driving(1, i)).sum();
+        assert!((total_f - (1.0 - 1f64.cos())).abs() < 1e-9, "{total_f}");
+        assert!(
+            (total_g - (2f64.cos() - 1.0) / 2.0).abs() < 1e-9,
+            "{total_g}"
+        );
+    }
+
+    #[test]
+    fn result_does_not_depend_on_thread_count() {
+        let d = Builtin::Table.domain();
+        let mut mesh = grid(30, 30, d, false);
+        for (k, p) in mesh.uv.iter_mut().enumerate() {
+            if p[0] > 0.0 && p[0] < 1.0 && p[1] > 0.0 && p[1] < 1.0 {
+                p[0] += 0.004 * ((k * 7919 % 13) as f64 - 6.0) / 6.0;
+                p[1] += 0.004 * ((k * 104729 % 11) as f64 - 5.0) / 5.0;
+            }
+        }
+        let topo = Topology::build(&mesh).unwrap();
+        let mut reference = vec![];
+        reference_positions(TargetMetric::Coarse, &mesh.uv, &topo, &mut reference);
+        let p = ElementParams {
+            c: -0.001,
+            ..params(TargetMetric::CoarseQuadratic)
+        };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
+                asm.assemble(&mesh.cells, &mesh.uv, &reference, &Builtin::Table, &p)
+                    .unwrap();
+                let k: Vec<u64> = (0..asm.nnz()).map(|s| asm.value(s).to_bits()).collect();
+                let f: Vec<u64> = (0..mesh.uv.len())
+                    .map(|i| asm.driving(1, i).to_bits())
+                    .collect();
+                (k, f)
+            })
+        };
+        assert_eq!(run(1), run(4));
+    }
+
+    #[test]
+    fn colouring_separates_cells_sharing_nodes() {
+        let mesh = grid(8, 6, Domain::new(0.0, 1.0, 0.0, 1.0), true);
+        let colours = colour_cells(&mesh.cells, mesh.uv.len());
+        let mut seen = vec![false; mesh.cells.len()];
+        for c in &colours {
+            let mut touched = vec![false; mesh.uv.len()];
+            for &ci in c {
+                assert!(!seen[ci]);
+                seen[ci] = true;
+                for &a in mesh.cells[ci].nodes() {
+                    assert!(!touched[a], "colour shares node {a}");
+                    touched[a] = true;
+                }
+            }
+        }
+        assert!(seen.iter().all(|&s| s));
+    }
+}

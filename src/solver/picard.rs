@@ -1,0 +1,339 @@
+//! The nonlinear iteration (paper Eq. 32): Picard iterations with dilatation λ².
+//!
+//! The target metric depends on the nodes, so the grid equations are
+//! nonlinear. Each iteration freezes the reference elements at the current
+//! nodes, assembles K and f, and solves the two linear systems
+//! K a^i = −λ² f^i (with the boundary values of [`super::boundary`]) for the
+//! next nodes.
+//!
+//! ## Stopping
+//! METHOD.md shows that once the target metric follows the mesh, every
+//! iteration adds about the same displacement: a displacement tolerance may
+//! never be reached, and the iteration count decides the result (the paper's
+//! Table 1 is reproduced by a fixed ≈ 400 iterations). Three rules:
+//! - `best` (the default): after each iteration the paper's quality metric is
+//!   evaluated; the best iterate so far (fewest folded cells, then lowest mean
+//!   deviation) is kept, and the run stops when it has not improved for
+//!   `patience` iterations (default 50), when the displacement falls below
+//!   `tolerance`, or after `max_iterations` (default 1000). It returns the best
+//!   iterate, which beats the paper's own best column on Table 1.
+//! - `tolerance`: stops when the largest nodal displacement in (u, v) is at
+//!   most `tolerance` (default 1e-9), or after `max_iterations`; returns the last iterate.
+//! - `iterations`: runs exactly `max_iterations`; returns the last iterate.
+//!
+//! The report's `stop_reason` says which rule ended the run.
+//!
+//! ## Fold safety
+//! An iterate that would fold a cell that was not folded before (a corner
+//! triangle with non-positive signed area in (u, v)), or put a node outside the
+//! domain, is damped: the step is halved, up to [`MAX_HALVINGS`] times, until
+//! no new fold appears. If no damped step is valid the run stops with the last
+//! valid iterate (`stop_reason: fold_guard`). The report counts damped steps.
+//! Folded input cells are not "new" folds: the coarse-grained metric untangles
+//! them (planar untangling on a convex domain with a fixed boundary).
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::assembly::{Assembly, ElementParams};
+use super::boundary::{Constraints, ReducedSystem};
+use super::mesh::{Mesh, Topology, is_folded};
+use super::quality::{self, QualitySummary};
+use super::surface::Surface;
+use super::target_metric::reference_positions;
+use super::{Adapted, Params, Report, SolveError, SolverStats};
+
+/// How many times a step that folds a cell is halved before the run stops.
+pub const MAX_HALVINGS: usize = 12;
+
+/// Which rule ends the iteration.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopRule {
+    /// Keep the best iterate by the paper's quality metric; stop after
+    /// `patience` iterations without improvement.
+    #[default]
+    Best,
+    /// Stop when the displacement is at most `tolerance`.
+    Tolerance,
+    /// Run exactly `max_iterations`.
+    Iterations,
+}
+
+impl StopRule {
+    pub fn name(self) -> &'static str {
+        match self {
+            StopRule::Best => "best",
+            StopRule::Tolerance => "tolerance",
+            StopRule::Iterations => "iterations",
+        }
+    }
+
+    pub fn from_name(s: &str) -> Option<Self> {
+        [StopRule::Best, StopRule::Tolerance, StopRule::Iterations]
+            .into_iter()
+            .find(|r| r.name() == s)
+    }
+}
+
+/// Why the iteration ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// The displacement fell to `tolerance` or below.
+    Converged,
+    /// `best`: the quality did not improve for `patience` iterations.
+    NoImprovement,
+    /// `max_iterations` were run.
+    MaxIterations,
+    /// A step would have folded a cell even after damping.
+    FoldGuard,
+}
+
+/// What an observer learns after each iteration.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct IterationInfo {
+    pub iteration: usize,
+    pub max_iterations: usize,
+    /// Largest nodal displacement in (u, v) in this iteration.
+    pub displacement: f64,
+    /// Mean deviation from orthogonality of this iterate, degrees.
+    pub mean_deviation_deg: f64,
+    pub folded_cells: usize,
+    /// The best iterate so far (by folded cells, then mean deviation).
+    pub best_iteration: usize,
+    pub best_mean_deviation_deg: f64,
+}
+
+/// Whether to go on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Control {
+    Continue,
+    Cancel,
+}
+
+/// Observes the iterations and may cancel the run. Called on the solver's
+/// thread after every iteration; `Send` so that a service can hand the solve
+/// to a worker thread.
+pub trait Progress: Send {
+    fn iteration(&mut self, info: &IterationInfo) -> Control;
+}
+
+impl<F: FnMut(&IterationInfo) -> Control + Send> Progress for F {
+    fn iteration(&mut self, info: &IterationInfo) -> Control {
+        self(info)
+    }
+}
+
+/// An observer that never cancels.
+pub struct NoProgress;
+
+impl Progress for NoProgress {
+    fn iteration(&mut self, _: &IterationInfo) -> Control {
+        Control::Continue
+    }
+}
+
+/// One row of the report's history.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct IterationRecord {
+    pub iteration: usize,
+    pub displacement: f64,
+    pub mean_deviation_deg: f64,
+    pub folded_cells: usize,
+    /// Step length after damping (1 when the full step was taken).
+    pub step: f64,
+}
+
+/// True when `next` folds a cell that `was_folded` says was not folded, or
+/// puts a node outside the domain.
+fn creates_fold(
+    mesh: &Mesh,
+    was_folded: &[bool],
+    next: &[[f64; 2]],
+    surface: &dyn Surface,
+) -> bool {
+    let d = surface.domain();
+    next.par_iter().any(|p| !d.contains(*p))
+        || mesh
+            .cells
+            .par_iter()
+            .zip(was_folded)
+            .any(|(c, &was)| !was && is_folded(next, c))
+}
+
+/// Runs the Picard iteration on a validated mesh. Called by [`super::adapt`]
+/// inside the thread pool the caller chose.
+pub(super) fn run(
+    mesh: &Mesh,
+    reoriented: bool,
+    surface: &dyn Surface,
+    params: &Params,
+    par: faer::Par,
+    progress: &mut dyn Progress,
+) -> Result<Adapted, SolveError> {
+    let start = Instant::now();
+    let domain = surface.domain();
+    let topology = Topology::build(mesh)?;
+    let constraints = Constraints::new(params.boundary, mesh, &topology, &domain);
+    let mut asm = Assembly::new(mesh, params.quadrature);
+    let mut systems = if constraints.same_for_both() {
+        vec![ReducedSystem::new(
+            &asm,
+            &constraints.fixed[0],
+            vec![0, 1],
+            par,
+        )?]
+    } else {
+        vec![
+            ReducedSystem::new(&asm, &constraints.fixed[0], vec![0], par)?,
+            ReducedSystem::new(&asm, &constraints.fixed[1], vec![1], par)?,
+        ]
+    };
+    let eparams = ElementParams {
+        metric: params.metric,
+        c: params.c,
+        driving: params.lambda2 != 0.0,
+        quadrature: params.quadrature,
+    };
+
+    let mut cur = mesh.uv.clone();
+    let mut xyz = quality::positions(surface, &cur);
+    let (initial, _) = quality::evaluate(&mesh.cells, &cur, &xyz);
+    let mut folded: Vec<bool> = mesh.cells.par_iter().map(|c| is_folded(&cur, c)).collect();
+    let mut best = (initial.folded_cells, initial.mean_deviation_deg, 0usize);
+    let mut best_uv = cur.clone();
+    let mut reference = Vec::with_capacity(cur.len());
+    let mut next = cur.clone();
+    let mut trial = cur.clone();
+    let mut history = Vec::new();
+    let mut damped_steps = 0;
+    let mut stop_reason = StopReason::MaxIterations;
+    let mut iterations = 0;
+
+    for it in 1..=params.max_iterations {
+        reference_positions(params.metric, &cur, &topology, &mut reference);
+        asm.assemble(&mesh.cells, &cur, &reference, surface, &eparams)?;
+        next.copy_from_slice(&cur);
+        for sys in &mut systems {
+            let fixed = &constraints.fixed[sys.coords[0]];
+            sys.solve(&asm, fixed, params.lambda2, &cur, &mut next)?;
+        }
+        if next.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
+            return Err(SolveError::NotFinite { iteration: it });
+        }
+        // fold safety: halve the step until no new fold appears
+        let mut step = 1.0;
+        if creates_fold(mesh, &folded, &next, surface) {
+            let mut ok = false;
+            for _ in 0..MAX_HALVINGS {
+                step *= 0.5;
+                trial
+                    .par_iter_mut()
+                    .zip(cur.par_iter().zip(&next))
+                    .for_each(|(t, (c, n))| {
+                        *t = [c[0] + step * (n[0] - c[0]), c[1] + step * (n[1] - c[1])];
+                    });
+                if !creates_fold(mesh, &folded, &trial, surface) {
+                    ok = true;
+                    break;
+                }
+            }
+            if !ok {
+                stop_reason = StopReason::FoldGuard;
+                break;
+            }
+            damped_steps += 1;
+            std::mem::swap(&mut next, &mut trial);
+        }
+        let displacement = cur
+            .par_iter()
+            .zip(&next)
+            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+            .reduce(|| 0.0, f64::max);
+        std::mem::swap(&mut cur, &mut next);
+        iterations = it;
+        folded
+            .par_iter_mut()
+            .zip(&mesh.cells)
+            .for_each(|(f, c)| *f = is_folded(&cur, c));
+        quality::positions_into(surface, &cur, &mut xyz);
+        let (mean, nfolded) = quality::mean_deviation(&mesh.cells, &cur, &xyz);
+        history.push(IterationRecord {
+            iteration: it,
+            displacement,
+            mean_deviation_deg: mean,
+            folded_cells: nfolded,
+            step,
+        });
+        if (nfolded, mean) < (best.0, best.1) {
+            best = (nfolded, mean, it);
+            best_uv.copy_from_slice(&cur);
+        }
+        let info = IterationInfo {
+            iteration: it,
+            max_iterations: params.max_iterations,
+            displacement,
+            mean_deviation_deg: mean,
+            folded_cells: nfolded,
+            best_iteration: best.2,
+            best_mean_deviation_deg: best.1,
+        };
+        if progress.iteration(&info) == Control::Cancel {
+            return Err(SolveError::Cancelled { iteration: it });
+        }
+        match params.stop {
+            super::StopRule::Iterations => {}
+            super::StopRule::Tolerance | super::StopRule::Best
+                if displacement <= params.tolerance =>
+            {
+                stop_reason = StopReason::Converged;
+                break;
+            }
+            super::StopRule::Best if it - best.2 >= params.patience => {
+                stop_reason = StopReason::NoImprovement;
+                break;
+            }
+            _ => {}
+        }
+    }
+
+    let (final_uv, returned) = match params.stop {
+        super::StopRule::Best => (best_uv, best.2),
+        _ => (cur, iterations),
+    };
+    let final_xyz = quality::positions(surface, &final_uv);
+    let (final_quality, cell_quality): (QualitySummary, _) =
+        quality::evaluate(&mesh.cells, &final_uv, &final_xyz);
+    let report = Report {
+        surface: surface.info(),
+        params: params.clone(),
+        nodes: mesh.uv.len(),
+        cells: mesh.cells.len(),
+        reoriented,
+        initial,
+        final_quality,
+        iterations,
+        returned_iteration: returned,
+        stop_reason,
+        damped_steps,
+        history,
+        seconds: start.elapsed().as_secs_f64(),
+        solver: SolverStats {
+            unknowns: [constraints.free_count(0), constraints.free_count(1)],
+            factorisations: systems.len(),
+            matrix_nnz: asm.nnz(),
+            factor_nnz: systems.iter().map(|s| s.factor_nnz()).sum(),
+            colours: asm.colour_count(),
+            threads: rayon::current_num_threads(),
+        },
+    };
+    Ok(Adapted {
+        mesh: Mesh::new(final_uv, mesh.cells.clone()),
+        xyz: final_xyz,
+        report,
+        cell_quality,
+    })
+}

@@ -1,0 +1,402 @@
+//! Mesh quality on the surface.
+//!
+//! The paper's metric (Tables 1 and 2, METHOD.md "Quality metric"): for every
+//! corner of every cell, the angle between the two straight 3-D edges
+//! x(neighbour) − x(corner) meeting there; a quad corner deviates by
+//! |θ − 90°|, a triangle corner by |θ − 60°|; mean and (population) standard
+//! deviation over all corners. Alongside: min and max corner angle, aspect
+//! ratio (longest over shortest 3-D edge of a cell), scaled Jacobian (the
+//! smallest signed sine of a corner angle, divided by sin 60° for triangles,
+//! so that the ideal cell scores 1 and a folded one ≤ 0), and the folded-cell
+//! count in (u, v).
+//!
+//! Sums run over fixed-size chunks added in order, so results do not depend on
+//! the number of threads.
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::mesh::{Cell, signed_area};
+use super::surface::Surface;
+
+/// Cells per chunk of the deterministic parallel sums.
+const CHUNK: usize = 4096;
+
+/// Summary of a mesh's quality.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct QualitySummary {
+    /// Mean deviation from orthogonality (quads vs 90°, triangles vs 60°), degrees.
+    pub mean_deviation_deg: f64,
+    /// Population standard deviation of the same, degrees.
+    pub std_deviation_deg: f64,
+    pub max_deviation_deg: f64,
+    pub min_angle_deg: f64,
+    pub max_angle_deg: f64,
+    /// Cells with a non-positive corner triangle in (u, v).
+    pub folded_cells: usize,
+    /// Corners with a zero-length edge (left out of the angle statistics).
+    pub degenerate_corners: usize,
+    pub corners: usize,
+    pub aspect_ratio_max: f64,
+    pub aspect_ratio_mean: f64,
+    pub scaled_jacobian_min: f64,
+    pub scaled_jacobian_mean: f64,
+    pub nodes: usize,
+    pub triangles: usize,
+    pub quads: usize,
+}
+
+/// Quality of one cell, for colouring and inspection.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CellQuality {
+    pub mean_deviation_deg: f64,
+    pub max_deviation_deg: f64,
+    pub min_angle_deg: f64,
+    pub max_angle_deg: f64,
+    pub aspect_ratio: f64,
+    pub scaled_jacobian: f64,
+    pub folded: bool,
+}
+
+/// x(u, v) of every node.
+pub fn positions(surface: &dyn Surface, uv: &[[f64; 2]]) -> Vec<[f64; 3]> {
+    let mut out = Vec::new();
+    positions_into(surface, uv, &mut out);
+    out
+}
+
+/// x(u, v) of every node into a reused buffer.
+pub fn positions_into(surface: &dyn Surface, uv: &[[f64; 2]], out: &mut Vec<[f64; 3]>) {
+    out.clear();
+    out.par_extend(uv.par_iter().map(|p| surface.position(p[0], p[1])));
+}
+
+#[inline]
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline]
+fn norm(a: [f64; 3]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+/// Angle at corner p between the straight edges to q and r, degrees; `None`
+/// for a zero-length edge.
+#[inline]
+pub fn corner_angle_deg(p: [f64; 3], q: [f64; 3], r: [f64; 3]) -> Option<f64> {
+    let (e1, e2) = (sub(q, p), sub(r, p));
+    let (n1, n2) = (norm(e1), norm(e2));
+    if n1 == 0.0 || n2 == 0.0 {
+        return None;
+    }
+    let c = (e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2]) / (n1 * n2);
+    Some(c.clamp(-1.0, 1.0).acos().to_degrees())
+}
+
+/// The ideal corner angle of a cell: 90° for quads, 60° for triangles.
+pub fn ideal_angle_deg(cell: &Cell) -> f64 {
+    if cell.is_quad() { 90.0 } else { 60.0 }
+}
+
+/// Per-corner statistics of one cell.
+#[derive(Clone, Copy, Debug, Default)]
+struct Corners {
+    sum: f64,
+    count: usize,
+    degenerate: usize,
+    min_angle: f64,
+    max_angle: f64,
+    max_dev: f64,
+}
+
+fn corners(cell: &Cell, xyz: &[[f64; 3]]) -> Corners {
+    let n = cell.nodes();
+    let k = n.len();
+    let ideal = ideal_angle_deg(cell);
+    let mut c = Corners {
+        min_angle: f64::INFINITY,
+        max_angle: f64::NEG_INFINITY,
+        ..Default::default()
+    };
+    for i in 0..k {
+        let (p, q, r) = (n[i], n[(i + 1) % k], n[(i + k - 1) % k]);
+        match corner_angle_deg(xyz[p], xyz[q], xyz[r]) {
+            Some(a) => {
+                let d = (a - ideal).abs();
+                c.sum += d;
+                c.count += 1;
+                c.min_angle = c.min_angle.min(a);
+                c.max_angle = c.max_angle.max(a);
+                c.max_dev = c.max_dev.max(d);
+            }
+            None => c.degenerate += 1,
+        }
+    }
+    c
+}
+
+/// Full quality of one cell.
+pub fn cell_quality(cell: &Cell, uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> CellQuality {
+    let n = cell.nodes();
+    let k = n.len();
+    let c = corners(cell, xyz);
+    let mut longest: f64 = 0.0;
+    let mut shortest = f64::INFINITY;
+    let mut sj = f64::INFINITY;
+    let mut folded = false;
+    let tri_scale = if cell.is_quad() {
+        1.0
+    } else {
+        1.0 / 60f64.to_radians().sin()
+    };
+    for i in 0..k {
+        let (p, q, r) = (n[i], n[(i + 1) % k], n[(i + k - 1) % k]);
+        let len = norm(sub(xyz[q], xyz[p]));
+        longest = longest.max(len);
+        shortest = shortest.min(len);
+        let area = signed_area(uv[p], uv[q], uv[r]);
+        if area <= 0.0 {
+            folded = true;
+        }
+        let s = corner_angle_deg(xyz[p], xyz[q], xyz[r]).map_or(0.0, |a| a.to_radians().sin());
+        sj = sj.min(area.signum() * s * tri_scale);
+    }
+    let count = c.count.max(1) as f64;
+    CellQuality {
+        mean_deviation_deg: c.sum / count,
+        max_deviation_deg: c.max_dev,
+        min_angle_deg: c.min_angle,
+        max_angle_deg: c.max_angle,
+        aspect_ratio: if shortest > 0.0 {
+            longest / shortest
+        } else {
+            f64::INFINITY
+        },
+        scaled_jacobian: sj,
+        folded,
+    }
+}
+
+/// Mean deviation from orthogonality (degrees) and the folded-cell count:
+/// what the Picard loop watches every iteration.
+pub fn mean_deviation(cells: &[Cell], uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> (f64, usize) {
+    let parts: Vec<(f64, usize, usize)> = cells
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            chunk.iter().fold((0.0, 0, 0), |(s, n, f), cell| {
+                let c = corners(cell, xyz);
+                (
+                    s + c.sum,
+                    n + c.count,
+                    f + super::mesh::is_folded(uv, cell) as usize,
+                )
+            })
+        })
+        .collect();
+    let (s, n, f) = parts
+        .iter()
+        .fold((0.0, 0, 0), |(s, n, f), p| (s + p.0, n + p.1, f + p.2));
+    (if n > 0 { s / n as f64 } else { 0.0 }, f)
+}
+
+/// The quality summary and per-cell values of a mesh on a surface.
+pub fn evaluate(
+    cells: &[Cell],
+    uv: &[[f64; 2]],
+    xyz: &[[f64; 3]],
+) -> (QualitySummary, Vec<CellQuality>) {
+    let per_cell: Vec<CellQuality> = cells.par_iter().map(|c| cell_quality(c, uv, xyz)).collect();
+    let parts: Vec<Corners> = cells
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            chunk.iter().fold(
+                Corners {
+                    min_angle: f64::INFINITY,
+                    max_angle: f64::NEG_INFINITY,
+                    ..Default::default()
+                },
+                |acc, cell| merge(acc, corners(cell, xyz)),
+            )
+        })
+        .collect();
+    let all = parts.into_iter().fold(
+        Corners {
+            min_angle: f64::INFINITY,
+            max_angle: f64::NEG_INFINITY,
+            ..Default::default()
+        },
+        merge,
+    );
+    let count = all.count.max(1) as f64;
+    let mean = all.sum / count;
+    // a second pass for the standard deviation, as the checker does, to avoid cancellation
+    let dev_sq: f64 = cells
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            chunk
+                .iter()
+                .map(|cell| {
+                    let n = cell.nodes();
+                    let k = n.len();
+                    let ideal = ideal_angle_deg(cell);
+                    (0..k)
+                        .filter_map(|i| {
+                            corner_angle_deg(
+                                xyz[n[i]],
+                                xyz[n[(i + 1) % k]],
+                                xyz[n[(i + k - 1) % k]],
+                            )
+                        })
+                        .map(|a| ((a - ideal).abs() - mean).powi(2))
+                        .sum::<f64>()
+                })
+                .sum::<f64>()
+        })
+        .collect::<Vec<f64>>()
+        .into_iter()
+        .sum();
+    let std = (dev_sq / count).sqrt();
+    let ncell = per_cell.len().max(1) as f64;
+    let ordered_sum = |f: fn(&CellQuality) -> f64| -> f64 {
+        per_cell
+            .chunks(CHUNK)
+            .map(|c| c.iter().map(f).sum::<f64>())
+            .sum::<f64>()
+    };
+    let summary = QualitySummary {
+        mean_deviation_deg: mean,
+        std_deviation_deg: std,
+        max_deviation_deg: all.max_dev,
+        min_angle_deg: all.min_angle,
+        max_angle_deg: all.max_angle,
+        folded_cells: per_cell.iter().filter(|c| c.folded).count(),
+        degenerate_corners: all.degenerate,
+        corners: all.count + all.degenerate,
+        aspect_ratio_max: per_cell.iter().map(|c| c.aspect_ratio).fold(0.0, f64::max),
+        aspect_ratio_mean: ordered_sum(|c| c.aspect_ratio) / ncell,
+        scaled_jacobian_min: per_cell
+            .iter()
+            .map(|c| c.scaled_jacobian)
+            .fold(f64::INFINITY, f64::min),
+        scaled_jacobian_mean: ordered_sum(|c| c.scaled_jacobian) / ncell,
+        nodes: uv.len(),
+        triangles: cells.iter().filter(|c| !c.is_quad()).count(),
+        quads: cells.iter().filter(|c| c.is_quad()).count(),
+    };
+    (summary, per_cell)
+}
+
+fn merge(a: Corners, b: Corners) -> Corners {
+    Corners {
+        sum: a.sum + b.sum,
+        count: a.count + b.count,
+        degenerate: a.degenerate + b.degenerate,
+        min_angle: a.min_angle.min(b.min_angle),
+        max_angle: a.max_angle.max(b.max_angle),
+        max_dev: a.max_dev.max(b.max_dev),
+    }
+}
+
+/// Quality of a mesh on a surface: positions from x(u, v), then [`evaluate`].
+pub fn assess(
+    cells: &[Cell],
+    uv: &[[f64; 2]],
+    surface: &dyn Surface,
+) -> (QualitySummary, Vec<CellQuality>) {
+    let xyz = positions(surface, uv);
+    evaluate(cells, uv, &xyz)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::surface::Builtin;
+
+    #[test]
+    fn square_and_equilateral_are_ideal() {
+        let uv = vec![
+            [0.0, 0.0],
+            [1.0, 0.0],
+            [1.0, 1.0],
+            [0.0, 1.0],
+            [0.5, 3f64.sqrt() / 2.0],
+        ];
+        let xyz: Vec<[f64; 3]> = uv.iter().map(|p| [p[0], p[1], 0.0]).collect();
+        let cells = vec![Cell::Quad([0, 1, 2, 3])];
+        let (s, per) = evaluate(&cells, &uv, &xyz);
+        assert!(s.mean_deviation_deg.abs() < 1e-12);
+        assert_eq!(s.min_angle_deg.round(), 90.0);
+        assert!((per[0].scaled_jacobian - 1.0).abs() < 1e-12);
+        assert!((per[0].aspect_ratio - 1.0).abs() < 1e-12);
+        let tri = vec![Cell::Tri([0, 1, 4])];
+        let (s, per) = evaluate(&tri, &uv, &xyz);
+        assert!(s.mean_deviation_deg < 1e-6);
+        assert!((per[0].scaled_jacobian - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn right_triangle_deviation() {
+        // angles 90, 45, 45: deviations 30, 15, 15 → mean 20, std √50
+        let uv = vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
+        let xyz: Vec<[f64; 3]> = uv.iter().map(|p| [p[0], p[1], 0.0]).collect();
+        let (s, per) = evaluate(&[Cell::Tri([0, 1, 2])], &uv, &xyz);
+        assert!((s.mean_deviation_deg - 20.0).abs() < 1e-9);
+        assert!((s.std_deviation_deg - 50f64.sqrt()).abs() < 1e-9);
+        assert!(
+            (per[0].scaled_jacobian - 45f64.to_radians().sin() / 60f64.to_radians().sin()).abs()
+                < 1e-12
+        );
+        assert_eq!(s.folded_cells, 0);
+    }
+
+    #[test]
+    fn folded_cell_scores_non_positive() {
+        let uv = vec![[0.0, 0.0], [1.0, 0.0], [0.2, 0.2], [0.0, 1.0]];
+        let xyz: Vec<[f64; 3]> = uv.iter().map(|p| [p[0], p[1], 0.0]).collect();
+        let (s, per) = evaluate(&[Cell::Quad([0, 1, 2, 3])], &uv, &xyz);
+        assert_eq!(s.folded_cells, 1);
+        assert!(per[0].scaled_jacobian <= 0.0);
+    }
+
+    /// METHOD.md: the 21 × 21 uniform corkscrew grid gives 31.0 / 13.8.
+    #[test]
+    fn corkscrew_grid_matches_measured_values() {
+        let d = Builtin::Corkscrew.domain();
+        let (nu, nv) = (21, 21);
+        let mut uv = vec![];
+        for i in 0..nu {
+            for j in 0..nv {
+                uv.push([
+                    d.u0 + d.width() * i as f64 / 20.0,
+                    d.v0 + d.height() * j as f64 / 20.0,
+                ]);
+            }
+        }
+        let mut cells = vec![];
+        for i in 0..nu - 1 {
+            for j in 0..nv - 1 {
+                cells.push(Cell::Quad([
+                    i * nv + j,
+                    (i + 1) * nv + j,
+                    (i + 1) * nv + j + 1,
+                    i * nv + j + 1,
+                ]));
+            }
+        }
+        let (s, _) = assess(&cells, &uv, &Builtin::Corkscrew);
+        assert!(
+            (s.mean_deviation_deg - 31.0).abs() < 0.05,
+            "{}",
+            s.mean_deviation_deg
+        );
+        assert!(
+            (s.std_deviation_deg - 13.8).abs() < 0.05,
+            "{}",
+            s.std_deviation_deg
+        );
+        let xyz = positions(&Builtin::Corkscrew, &uv);
+        let (m, f) = mean_deviation(&cells, &uv, &xyz);
+        assert!((m - s.mean_deviation_deg).abs() < 1e-9 && f == 0);
+    }
+}
