@@ -6,6 +6,7 @@
 //! mesh with a quality report, telling a [`picard::Progress`] observer about
 //! each iteration (which may also cancel the run).
 
+pub mod generate;
 pub mod mesh;
 pub mod metric;
 pub mod surface;
