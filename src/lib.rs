@@ -1,3 +1,4 @@
 //! beltrami: surface-mesh adaptation by the Laplace–Beltrami target-metric method.
 
+pub mod formats;
 pub mod solver;

@@ -1,0 +1,24 @@
+//! Mesh file formats: decoding to and encoding from the solver's [`Mesh`],
+//! and nothing else (no numerics beyond evaluating the surface for output).
+//!
+//! [`Mesh`]: crate::solver::mesh::Mesh
+
+pub mod json;
+
+use crate::solver::mesh::MeshError;
+
+/// Why a mesh file could not be read. Every variant names what is wrong and,
+/// where the parser knows it, where.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FormatError {
+    /// Not JSON, or JSON of the wrong shape; the message names the field or
+    /// entry and the line and column.
+    #[error("mesh JSON: {0}")]
+    Json(String),
+    /// `xyz` is present but does not hold one position per node.
+    #[error("mesh JSON: xyz has {xyz} entries but uv has {nodes} nodes (one [x, y, z] per node)")]
+    XyzLength { xyz: usize, nodes: usize },
+    /// Well-formed, but not a mesh (bad cell arity, node index out of range).
+    #[error("invalid mesh: {0}")]
+    Mesh(#[from] MeshError),
+}
