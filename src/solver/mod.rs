@@ -9,6 +9,7 @@
 
 pub mod assembly;
 pub mod boundary;
+pub mod generate;
 pub mod linear;
 pub mod mesh;
 pub mod metric;
