@@ -8,11 +8,13 @@
 //! (METHOD.md: "compute them exactly, not by finite differences").
 
 pub mod catalog;
+pub mod expr;
 
 use num_dual::{DualNum, HyperDual64};
 use serde::Serialize;
 
 pub use catalog::{Builtin, catalog};
+pub use expr::{ExplicitSurface, Expr, ExprError, ParametricSurface};
 
 /// The (u, v) parameter rectangle `[u0, u1] × [v0, v1]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
