@@ -9,12 +9,14 @@
 
 pub mod catalog;
 pub mod expr;
+pub mod spec;
 
 use num_dual::{DualNum, HyperDual64};
 use serde::Serialize;
 
 pub use catalog::{Builtin, catalog};
 pub use expr::{ExplicitSurface, Expr, ExprError, ParametricSurface};
+pub use spec::SurfaceSpec;
 
 /// The (u, v) parameter rectangle `[u0, u1] × [v0, v1]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
