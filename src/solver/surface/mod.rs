@@ -233,7 +233,7 @@ pub fn check_regular(surface: &dyn Surface, n: usize) -> Result<(), SurfaceError
                 return Err(SurfaceError::NotFinite { u, v });
             }
             let m = crate::solver::metric::FirstFundamentalForm::from_jet(&jet);
-            if !(m.det > 0.0) || !m.det.is_finite() {
+            if !m.det.is_finite() || m.det <= 0.0 {
                 return Err(SurfaceError::Singular { u, v });
             }
         }
