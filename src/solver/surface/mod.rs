@@ -8,11 +8,15 @@
 //! (METHOD.md: "compute them exactly, not by finite differences").
 
 pub mod catalog;
+pub mod expr;
+pub mod spec;
 
 use num_dual::{DualNum, HyperDual64};
 use serde::{Deserialize, Serialize};
 
 pub use catalog::{Builtin, catalog};
+pub use expr::{ExplicitSurface, Expr, ExprError, ParametricSurface};
+pub use spec::SurfaceSpec;
 
 /// The (u, v) parameter rectangle `[u0, u1] × [v0, v1]`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
