@@ -56,7 +56,6 @@ use std::fmt;
 use super::{
     Domain, Jet, ParametricMap, Scalar, Surface, SurfaceError, SurfaceInfo, check_regular, jet_of,
 };
-use num_dual::HyperDual64;
 
 /// The longest accepted expression, in characters.
 pub const MAX_EXPRESSION_LEN: usize = 4096;
@@ -862,14 +861,6 @@ impl Surface for ExplicitSurface {
             explicit: true,
         }
     }
-    /// (f_u, f_v) from a single hyper-dual evaluation of f.
-    fn height_gradient(&self, u: f64, v: f64) -> [f64; 2] {
-        let z = self.f.eval(
-            HyperDual64::from_re(u).derivative1(),
-            HyperDual64::from_re(v).derivative2(),
-        );
-        [z.eps1, z.eps2]
-    }
 }
 
 /// A general patch x(u, v) = (x(u, v), y(u, v), z(u, v)) from three expressions.
@@ -1302,7 +1293,10 @@ mod tests {
                     assert!((p[k] - q[k]).abs() < 1e-13, "at ({u}, {v}): {a:?} vs {c:?}");
                 }
             }
-            let (g, h) = (s.height_gradient(u, v), b.height_gradient(u, v));
+            let (g, h) = (
+                crate::solver::surface::height_gradient(&s.jet(u, v)),
+                crate::solver::surface::height_gradient(&b.jet(u, v)),
+            );
             assert!((g[0] - h[0]).abs() < 1e-13 && (g[1] - h[1]).abs() < 1e-13);
         }
         let info = s.info();
