@@ -30,8 +30,7 @@ use crate::solver::surface::Surface;
 /// the geometric checks (finite, inside the domain, orientation) are
 /// [`Mesh::validate`]'s, for the surface the mesh is used with.
 pub fn decode(bytes: &[u8]) -> Result<Mesh, FormatError> {
-    let Document(raw) =
-        serde_json::from_slice(bytes).map_err(|e| FormatError::Json(e.to_string()))?;
+    let Document(raw) = serde_json::from_slice(bytes).map_err(|e| json_error(bytes, &e))?;
     let uv = raw.uv.0;
     if let Some(Count(xyz)) = raw.xyz
         && xyz != uv.len()
@@ -42,6 +41,27 @@ pub fn decode(bytes: &[u8]) -> Result<Mesh, FormatError> {
         });
     }
     Ok(Mesh::from_indices(uv, &raw.cells.0)?)
+}
+
+/// A JSON error, saying so when the fault is a `NaN` or `Infinity` literal
+/// (which some writers emit, but JSON does not allow).
+fn json_error(bytes: &[u8], e: &serde_json::Error) -> FormatError {
+    let at = (e.line() > 0)
+        .then(|| {
+            let line = bytes.split(|&b| b == b'\n').nth(e.line() - 1)?;
+            line.get(e.column().saturating_sub(1)..)
+        })
+        .flatten()
+        .unwrap_or_default();
+    let at = at.strip_prefix(b"-").unwrap_or(at);
+    if at.starts_with(b"NaN") || at.starts_with(b"Infinity") {
+        return FormatError::Json(format!(
+            "non-finite number (NaN or Infinity) at line {} column {}: coordinates must be finite",
+            e.line(),
+            e.column()
+        ));
+    }
+    FormatError::Json(e.to_string())
 }
 
 /// The mesh as JSON, with `xyz` the surface's position of every node.
