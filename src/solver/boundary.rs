@@ -10,6 +10,7 @@
 //! Nodes no cell uses are fixed in both coordinates. The Dirichlet values are
 //! the nodes' input positions, so a sliding node stays exactly on its edge.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::assembly::Assembly;
@@ -88,18 +89,53 @@ impl Constraints {
     }
 }
 
-/// K restricted to the free nodes of one Dirichlet set, lower triangle, with
-/// its Cholesky factorisation; serves one or both coordinates.
+/// Conjugate-gradient iterations allowed with a stale factor before the
+/// system is refactorised and solved directly.
+pub const MAX_CG_ITERATIONS: usize = 40;
+/// A solve that needed more CG iterations than this refactorises before the
+/// next one, so the preconditioner stays close to K.
+pub const REFACTOR_AFTER: usize = 5;
+/// Relative residual ‖r‖ ≤ CG_RTOL ‖b‖ ends the CG iteration.
+pub const CG_RTOL: f64 = 1e-13;
+
+/// K restricted to the free nodes of one Dirichlet set, with a Cholesky
+/// factorisation; serves one or both coordinates.
+///
+/// K changes little from one Picard iteration to the next, so the factor of
+/// an earlier K is an excellent preconditioner for the current one: each
+/// solve runs conjugate gradients on the current K, warm-started from the
+/// current nodes and preconditioned by the last factor, and refactorises only
+/// when CG needs many iterations (more than [`REFACTOR_AFTER`]) or fails to
+/// converge in [`MAX_CG_ITERATIONS`] (then it solves directly). The first
+/// solve is always a direct one. The residual is driven to [`CG_RTOL`]
+/// relative to the right-hand side, far below the displacement tolerances.
 pub struct ReducedSystem {
     /// The coordinates (0 = u, 1 = v) this system solves for.
     pub coords: Vec<usize>,
     /// Node of each reduced unknown.
     free: Vec<usize>,
+    /// Reduced index of each node (usize::MAX for fixed nodes).
+    index: Vec<usize>,
     /// Slot in the full K of each entry of the reduced lower pattern.
     slots: Vec<usize>,
     values: Vec<f64>,
     chol: Cholesky,
+    /// The factor is of the current K or recent enough to precondition it.
+    usable_factor: bool,
     rhs: Vec<f64>,
+    /// Counters for the report.
+    pub stats: LinearStats,
+}
+
+/// What the linear solves did over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LinearStats {
+    /// Numeric Cholesky factorisations.
+    pub factorisations: usize,
+    /// Solves done by CG preconditioned with an earlier factor.
+    pub cg_solves: usize,
+    /// CG iterations in all.
+    pub cg_iterations: usize,
 }
 
 impl std::fmt::Debug for ReducedSystem {
@@ -110,6 +146,17 @@ impl std::fmt::Debug for ReducedSystem {
             .field("cholesky", &self.chol)
             .finish()
     }
+}
+
+/// Σ x_i y_i over fixed-size chunks added in order: the same result for any
+/// number of threads.
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    x.par_chunks(4096)
+        .zip(y.par_chunks(4096))
+        .map(|(a, b)| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>())
+        .collect::<Vec<f64>>()
+        .iter()
+        .sum()
 }
 
 impl ReducedSystem {
@@ -159,8 +206,11 @@ impl ReducedSystem {
             rhs: vec![0.0; m * coords.len()],
             coords,
             free,
+            index,
             slots,
             chol,
+            usable_factor: false,
+            stats: LinearStats::default(),
         })
     }
 
@@ -172,9 +222,110 @@ impl ReducedSystem {
         self.chol.factor_nnz()
     }
 
-    /// Factorises the current K and solves K_ff a_f = −λ² f_f − K_fd a_d for
-    /// this system's coordinates, writing the free nodes' new values into `out`.
-    /// `uv` holds the Dirichlet values.
+    /// y = K_ff x for the columns of x (reduced numbering, column-major).
+    fn multiply(&self, asm: &Assembly, x: &[f64], y: &mut [f64], columns: usize) {
+        let m = self.free.len();
+        for k in 0..columns {
+            let xk = &x[k * m..(k + 1) * m];
+            y[k * m..(k + 1) * m]
+                .par_iter_mut()
+                .zip(&self.free)
+                .for_each(|(yi, &i)| {
+                    let mut acc = 0.0;
+                    for s in asm.row_start[i]..asm.row_start[i + 1] {
+                        let j = self.index[asm.col[s]];
+                        if j != usize::MAX {
+                            acc += asm.value(s) * xk[j];
+                        }
+                    }
+                    *yi = acc;
+                });
+        }
+    }
+
+    fn factorize(&mut self) -> Result<(), LinearError> {
+        self.chol.factorize(&self.values)?;
+        self.stats.factorisations += 1;
+        self.usable_factor = true;
+        Ok(())
+    }
+
+    /// Preconditioned CG on every column of `self.rhs`, from `x` (in/out).
+    /// Returns the iterations used, or None when a column did not converge.
+    fn pcg(&mut self, asm: &Assembly, x: &mut [f64]) -> Option<usize> {
+        let m = self.free.len();
+        let k = self.coords.len();
+        let b = std::mem::take(&mut self.rhs);
+        let mut r = vec![0.0; m * k];
+        self.multiply(asm, x, &mut r, k);
+        r.par_iter_mut().zip(&b).for_each(|(ri, bi)| *ri = bi - *ri);
+        let target: Vec<f64> = (0..k)
+            .map(|c| CG_RTOL * dot(&b[c * m..(c + 1) * m], &b[c * m..(c + 1) * m]).sqrt())
+            .collect();
+        let mut done: Vec<bool> = (0..k)
+            .map(|c| dot(&r[c * m..(c + 1) * m], &r[c * m..(c + 1) * m]).sqrt() <= target[c])
+            .collect();
+        let mut z = r.clone();
+        self.chol.solve_in_place(&mut z, k);
+        let mut p = z.clone();
+        let mut rz: Vec<f64> = (0..k)
+            .map(|c| dot(&r[c * m..(c + 1) * m], &z[c * m..(c + 1) * m]))
+            .collect();
+        let mut q = vec![0.0; m * k];
+        let mut used = 0;
+        while !done.iter().all(|d| *d) {
+            if used == MAX_CG_ITERATIONS {
+                self.rhs = b;
+                return None;
+            }
+            used += 1;
+            self.multiply(asm, &p, &mut q, k);
+            for c in 0..k {
+                if done[c] {
+                    continue;
+                }
+                let cols = c * m..(c + 1) * m;
+                let pq = dot(&p[cols.clone()], &q[cols.clone()]);
+                if !(pq > 0.0) {
+                    self.rhs = b;
+                    return None;
+                }
+                let alpha = rz[c] / pq;
+                x[cols.clone()]
+                    .par_iter_mut()
+                    .zip(&p[cols.clone()])
+                    .for_each(|(xi, pi)| *xi += alpha * pi);
+                r[cols.clone()]
+                    .par_iter_mut()
+                    .zip(&q[cols.clone()])
+                    .for_each(|(ri, qi)| *ri -= alpha * qi);
+                if dot(&r[cols.clone()], &r[cols.clone()]).sqrt() <= target[c] {
+                    done[c] = true;
+                }
+            }
+            z.copy_from_slice(&r);
+            self.chol.solve_in_place(&mut z, k);
+            for c in 0..k {
+                if done[c] {
+                    continue;
+                }
+                let cols = c * m..(c + 1) * m;
+                let rz_new = dot(&r[cols.clone()], &z[cols.clone()]);
+                let beta = rz_new / rz[c];
+                rz[c] = rz_new;
+                p[cols.clone()]
+                    .par_iter_mut()
+                    .zip(&z[cols.clone()])
+                    .for_each(|(pi, zi)| *pi = zi + beta * *pi);
+            }
+        }
+        self.rhs = b;
+        Some(used)
+    }
+
+    /// Solves K_ff a_f = −λ² f_f − K_fd a_d for this system's coordinates with
+    /// the current K, writing the free nodes' new values into `out`. `uv` holds
+    /// the Dirichlet values and the warm start.
     pub fn solve(
         &mut self,
         asm: &Assembly,
@@ -189,11 +340,10 @@ impl ReducedSystem {
         for (v, &s) in self.values.iter_mut().zip(&self.slots) {
             *v = asm.value(s);
         }
-        self.chol.factorize(&self.values)?;
         let m = self.free.len();
         for (k, &c) in self.coords.iter().enumerate() {
             let rhs = &mut self.rhs[k * m..(k + 1) * m];
-            for (r, &i) in rhs.iter_mut().zip(&self.free) {
+            rhs.par_iter_mut().zip(&self.free).for_each(|(r, &i)| {
                 let mut b = -lambda2 * asm.driving(c, i);
                 for s in asm.row_start[i]..asm.row_start[i + 1] {
                     let j = asm.col[s];
@@ -202,11 +352,37 @@ impl ReducedSystem {
                     }
                 }
                 *r = b;
+            });
+        }
+        let columns = self.coords.len();
+        let mut solution = None;
+        if self.usable_factor {
+            let mut x = vec![0.0; m * columns];
+            for (k, &c) in self.coords.iter().enumerate() {
+                for (xi, &i) in x[k * m..(k + 1) * m].iter_mut().zip(&self.free) {
+                    *xi = uv[i][c];
+                }
+            }
+            if let Some(used) = self.pcg(asm, &mut x) {
+                self.stats.cg_solves += 1;
+                self.stats.cg_iterations += used;
+                if used > REFACTOR_AFTER {
+                    self.usable_factor = false;
+                }
+                solution = Some(x);
             }
         }
-        self.chol.solve_in_place(&mut self.rhs, self.coords.len());
+        let x = match solution {
+            Some(x) => x,
+            None => {
+                self.factorize()?;
+                let mut x = self.rhs.clone();
+                self.chol.solve_in_place(&mut x, columns);
+                x
+            }
+        };
         for (k, &c) in self.coords.iter().enumerate() {
-            for (r, &i) in self.rhs[k * m..(k + 1) * m].iter().zip(&self.free) {
+            for (r, &i) in x[k * m..(k + 1) * m].iter().zip(&self.free) {
                 out[i][c] = *r;
             }
         }

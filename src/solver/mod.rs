@@ -118,8 +118,10 @@ pub enum Parallelism {
 pub struct SolverStats {
     /// Free unknowns for u and for v.
     pub unknowns: [usize; 2],
-    /// Cholesky factorisations per iteration (1 when u and v share the free set).
-    pub factorisations: usize,
+    /// Linear systems per iteration (1 when u and v share the free set, else 2).
+    pub systems: usize,
+    /// Factorisations and preconditioned-CG work over the run.
+    pub linear: boundary::LinearStats,
     pub matrix_nnz: usize,
     pub factor_nnz: usize,
     /// Colours of the parallel assembly.

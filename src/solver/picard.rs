@@ -38,7 +38,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
-use super::boundary::{Constraints, ReducedSystem};
+use super::boundary::{Constraints, LinearStats, ReducedSystem};
 use super::mesh::{Mesh, Topology, is_folded};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
@@ -323,7 +323,14 @@ pub(super) fn run(
         seconds: start.elapsed().as_secs_f64(),
         solver: SolverStats {
             unknowns: [constraints.free_count(0), constraints.free_count(1)],
-            factorisations: systems.len(),
+            systems: systems.len(),
+            linear: systems
+                .iter()
+                .fold(LinearStats::default(), |a, s| LinearStats {
+                    factorisations: a.factorisations + s.stats.factorisations,
+                    cg_solves: a.cg_solves + s.stats.cg_solves,
+                    cg_iterations: a.cg_iterations + s.stats.cg_iterations,
+                }),
             matrix_nnz: asm.nnz(),
             factor_nnz: systems.iter().map(|s| s.factor_nnz()).sum(),
             colours: asm.colour_count(),
@@ -336,4 +343,289 @@ pub(super) fn run(
         report,
         cell_quality,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::generate::{self, Diagonal};
+    use super::super::surface::Builtin;
+    use super::super::{BoundaryCondition, Parallelism, Params, StopRule, adapt};
+    use super::*;
+
+    fn params(lambda2: f64, boundary: BoundaryCondition, stop: StopRule, n: usize) -> Params {
+        Params {
+            lambda2,
+            boundary,
+            stop,
+            max_iterations: n,
+            ..Params::default()
+        }
+    }
+
+    #[test]
+    fn uniform_plane_grid_is_a_fixed_point() {
+        let mesh = generate::structured(&Builtin::Plane.domain(), 21, 21).unwrap();
+        for stop in [StopRule::Tolerance, StopRule::Iterations] {
+            let p = params(0.0, BoundaryCondition::Fixed, stop, 5);
+            let a = adapt(
+                &mesh,
+                &Builtin::Plane,
+                &p,
+                Parallelism::Sequential,
+                &mut NoProgress,
+            )
+            .unwrap();
+            let moved = mesh
+                .uv
+                .iter()
+                .zip(&a.mesh.uv)
+                .map(|(x, y)| (x[0] - y[0]).abs().max((x[1] - y[1]).abs()))
+                .fold(0.0, f64::max);
+            assert!(moved <= 1e-12, "{stop:?}: moved {moved}");
+        }
+    }
+
+    /// A jittered plane grid with folded cells comes out unfolded and nearly
+    /// uniform (planar untangling, convex domain, fixed boundary).
+    #[test]
+    fn folded_plane_mesh_is_untangled() {
+        let d = Builtin::Plane.domain();
+        let mut mesh = generate::structured(&d, 11, 11).unwrap();
+        let mut rng = generate::SplitMix64::new(3);
+        for p in mesh.uv.iter_mut() {
+            if p[0] > 0.0 && p[0] < 1.0 && p[1] > 0.0 && p[1] < 1.0 {
+                p[0] += (rng.next_f64() - 0.5) * 0.09;
+                p[1] += (rng.next_f64() - 0.5) * 0.09;
+            }
+        }
+        let before = super::super::mesh::count_folded(&mesh.uv, &mesh.cells);
+        assert!(before > 0, "the test mesh must start folded");
+        let p = params(0.0, BoundaryCondition::Fixed, StopRule::Best, 300);
+        let a = adapt(
+            &mesh,
+            &Builtin::Plane,
+            &p,
+            Parallelism::Sequential,
+            &mut NoProgress,
+        )
+        .unwrap();
+        assert_eq!(a.report.initial.folded_cells, before);
+        assert_eq!(a.report.final_quality.folded_cells, 0);
+        assert!(
+            a.report.final_quality.mean_deviation_deg < 1.0,
+            "{}",
+            a.report.final_quality.mean_deviation_deg
+        );
+    }
+
+    /// Sliding: corners stay, edge nodes keep their fixed coordinate exactly.
+    #[test]
+    fn sliding_nodes_stay_on_their_edges() {
+        let d = Builtin::Corkscrew.domain();
+        let mesh = generate::structured(&d, 21, 11).unwrap();
+        let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, 60);
+        let a = adapt(
+            &mesh,
+            &Builtin::Corkscrew,
+            &p,
+            Parallelism::Threads(2),
+            &mut NoProgress,
+        )
+        .unwrap();
+        let mut slid = 0;
+        for (x, y) in mesh.uv.iter().zip(&a.mesh.uv) {
+            let e = d.edges_of(*x);
+            if e.count() == 2 {
+                assert_eq!(x, y, "corner moved");
+            } else if e.on_v_edge() {
+                assert_eq!(x[1], y[1]);
+                slid += (x[0] != y[0]) as usize;
+            } else if e.on_u_edge() {
+                assert_eq!(x[0], y[0]);
+            }
+        }
+        assert!(slid > 0, "nodes on v = ±π/2 must slide in u");
+        assert_eq!(a.report.final_quality.folded_cells, 0);
+        assert!(a.report.final_quality.mean_deviation_deg < a.report.initial.mean_deviation_deg);
+    }
+
+    /// `best` returns the iterate with the lowest mean deviation it saw.
+    #[test]
+    fn best_rule_returns_the_best_iterate() {
+        let d = Builtin::Corkscrew.domain();
+        let mesh = generate::structured(&d, 26, 13).unwrap();
+        let p = Params {
+            patience: 20,
+            ..params(0.005, BoundaryCondition::Sliding, StopRule::Best, 400)
+        };
+        let a = adapt(
+            &mesh,
+            &Builtin::Corkscrew,
+            &p,
+            Parallelism::Sequential,
+            &mut NoProgress,
+        )
+        .unwrap();
+        let r = &a.report;
+        let min = r
+            .history
+            .iter()
+            .map(|h| h.mean_deviation_deg)
+            .fold(r.initial.mean_deviation_deg, f64::min);
+        assert!((r.final_quality.mean_deviation_deg - min).abs() < 1e-9);
+        assert_eq!(r.stop_reason, StopReason::NoImprovement);
+        assert_eq!(r.iterations - r.returned_iteration, 20);
+        assert_eq!(r.history[r.returned_iteration - 1].mean_deviation_deg, min);
+    }
+
+    #[test]
+    fn iterations_rule_runs_exactly_the_count_and_progress_can_cancel() {
+        let mesh = generate::structured(&Builtin::Corkscrew.domain(), 11, 6).unwrap();
+        let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, 7);
+        let mut seen = vec![];
+        let a = adapt(
+            &mesh,
+            &Builtin::Corkscrew,
+            &p,
+            Parallelism::Sequential,
+            &mut |i: &IterationInfo| {
+                seen.push(i.iteration);
+                Control::Continue
+            },
+        )
+        .unwrap();
+        assert_eq!(a.report.iterations, 7);
+        assert_eq!(a.report.history.len(), 7);
+        assert_eq!(seen, (1..=7).collect::<Vec<_>>());
+        let err = adapt(
+            &mesh,
+            &Builtin::Corkscrew,
+            &p,
+            Parallelism::Sequential,
+            &mut |i: &IterationInfo| {
+                if i.iteration == 3 {
+                    Control::Cancel
+                } else {
+                    Control::Continue
+                }
+            },
+        )
+        .unwrap_err();
+        assert!(
+            matches!(err, SolveError::Cancelled { iteration: 3 }),
+            "{err}"
+        );
+    }
+
+    /// Triangles and quads together, every target metric: no fold.
+    #[test]
+    fn hybrid_mesh_adapts_with_every_metric() {
+        let d = Builtin::Table.domain();
+        let quads = generate::structured(&d, 17, 17).unwrap();
+        let tris = generate::split_triangles(&d, 17, 17, Diagonal::AntiDiagonal).unwrap();
+        let mut cells = vec![];
+        for (k, c) in quads.cells.iter().enumerate() {
+            if k % 2 == 0 {
+                cells.push(*c)
+            } else {
+                cells.extend_from_slice(&tris.cells[2 * k..2 * k + 2])
+            }
+        }
+        let mesh = Mesh::new(quads.uv.clone(), cells);
+        for metric in super::super::TargetMetric::ALL {
+            let p = Params {
+                metric,
+                ..params(0.002, BoundaryCondition::Sliding, StopRule::Best, 150)
+            };
+            let a = adapt(
+                &mesh,
+                &Builtin::Table,
+                &p,
+                Parallelism::Sequential,
+                &mut NoProgress,
+            )
+            .unwrap();
+            assert_eq!(a.report.final_quality.folded_cells, 0, "{metric:?}");
+        }
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let mesh = generate::structured(&Builtin::Plane.domain(), 3, 3).unwrap();
+        for (p, field) in [
+            (
+                Params {
+                    lambda2: -1.0,
+                    ..Params::default()
+                },
+                "lambda2",
+            ),
+            (
+                Params {
+                    lambda2: f64::NAN,
+                    ..Params::default()
+                },
+                "lambda2",
+            ),
+            (
+                Params {
+                    c: f64::INFINITY,
+                    ..Params::default()
+                },
+                "c",
+            ),
+            (
+                Params {
+                    max_iterations: 0,
+                    ..Params::default()
+                },
+                "max_iterations",
+            ),
+            (
+                Params {
+                    tolerance: -1.0,
+                    ..Params::default()
+                },
+                "tolerance",
+            ),
+            (
+                Params {
+                    patience: 0,
+                    ..Params::default()
+                },
+                "patience",
+            ),
+        ] {
+            match adapt(
+                &mesh,
+                &Builtin::Plane,
+                &p,
+                Parallelism::Sequential,
+                &mut NoProgress,
+            ) {
+                Err(SolveError::Param { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
+
+    /// A quadratic weight that makes I + c ∇f∇fᵀ indefinite fails loudly.
+    #[test]
+    fn indefinite_quadratic_metric_fails_loudly() {
+        let mesh = generate::structured(&Builtin::Table.domain(), 21, 21).unwrap();
+        let p = Params {
+            metric: super::super::TargetMetric::CoarseQuadratic,
+            c: -0.05,
+            ..Params::default()
+        };
+        let err = adapt(
+            &mesh,
+            &Builtin::Table,
+            &p,
+            Parallelism::Sequential,
+            &mut NoProgress,
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("not positive definite"), "{err}");
+    }
 }
