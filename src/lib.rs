@@ -1,5 +1,10 @@
 //! beltrami: surface-mesh adaptation by the Laplace–Beltrami target-metric method.
 
+// Numeric kernels index several arrays with one loop variable (nodes of an
+// element, rows and columns of an element matrix); iterator chains would hide the
+// formulas they implement.
+#![allow(clippy::needless_range_loop)]
+
 pub mod cli;
 pub mod formats;
 pub mod solver;

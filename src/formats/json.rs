@@ -535,6 +535,10 @@ mod tests {
         assert!(json_error(b"[1, 2]").contains("expected a mesh object"));
         assert!(json_error(br#"{"uv": 5, "cells": []}"#).contains("`uv`: an array of"));
         assert!(json_error(br#"{"uv": [], "cells": [], "xyz": 1}"#).contains("`xyz`"));
-        assert!(json_error(br#"{"uv": [[NaN, 0]], "cells": []}"#).starts_with("expected value"));
+        assert!(json_error(br#"{"uv": [[NaN, 0]], "cells": []}"#).starts_with("non-finite number"));
+        assert!(
+            json_error(br#"{"uv": [[0, -Infinity]], "cells": []}"#)
+                .starts_with("non-finite number")
+        );
     }
 }

@@ -9,6 +9,11 @@
 //!
 //! Nodes no cell uses are fixed in both coordinates. The Dirichlet values are
 //! the nodes' input positions, so a sliding node stays exactly on its edge.
+//!
+//! On a surface periodic in u (or v) the two domain edges u = u0 and u = u1
+//! are one seam on the surface. With `sliding`, a node on one side and the
+//! node at the same v on the other side share one unknown for v, so the seam
+//! stays closed; a seam node without a partner keeps its position.
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -46,14 +51,24 @@ impl BoundaryCondition {
     }
 }
 
-/// For each coordinate (u, v), which nodes keep their value.
+/// For each coordinate (u, v), which nodes keep their value, and which free
+/// nodes share an unknown with another (across a periodic seam).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Constraints {
     pub fixed: [Vec<bool>; 2],
+    /// `twin[c][i]` is the node whose coordinate-c unknown node i uses
+    /// (i itself, except for the second node of a seam pair).
+    pub twin: [Vec<usize>; 2],
 }
 
 impl Constraints {
-    pub fn new(bc: BoundaryCondition, mesh: &Mesh, topology: &Topology, domain: &Domain) -> Self {
+    pub fn new(
+        bc: BoundaryCondition,
+        mesh: &Mesh,
+        topology: &Topology,
+        domain: &Domain,
+        periodic: [bool; 2],
+    ) -> Self {
         let n = mesh.uv.len();
         let mut fixed = [vec![false; n], vec![false; n]];
         let edges = topology.domain_edges(mesh, domain);
@@ -76,16 +91,66 @@ impl Constraints {
                 }
             }
         }
-        Constraints { fixed }
+        let mut twin = [(0..n).collect::<Vec<_>>(), (0..n).collect::<Vec<_>>()];
+        // seam across u = u0 ~ u1 ties v; across v = v0 ~ v1 ties u
+        for (dir, &is_periodic) in periodic.iter().enumerate() {
+            let tied = 1 - dir;
+            if !is_periodic || bc == BoundaryCondition::Fixed {
+                continue;
+            }
+            let side = |max: bool| -> Vec<usize> {
+                let mut v: Vec<usize> = (0..n)
+                    .filter(|&i| !fixed[tied][i])
+                    .filter(|&i| {
+                        let e = edges[i];
+                        match (dir, max) {
+                            (0, false) => e.u_min,
+                            (0, true) => e.u_max,
+                            (_, false) => e.v_min,
+                            (_, true) => e.v_max,
+                        }
+                    })
+                    .collect();
+                v.sort_by(|&a, &b| mesh.uv[a][tied].total_cmp(&mesh.uv[b][tied]));
+                v
+            };
+            let (lo, hi) = (side(false), side(true));
+            let tol = domain.tolerance();
+            let (mut a, mut b) = (0, 0);
+            let mut paired = vec![false; n];
+            while a < lo.len() && b < hi.len() {
+                let (x, y) = (mesh.uv[lo[a]][tied], mesh.uv[hi[b]][tied]);
+                if (x - y).abs() <= tol {
+                    twin[tied][hi[b]] = lo[a];
+                    paired[lo[a]] = true;
+                    paired[hi[b]] = true;
+                    a += 1;
+                    b += 1;
+                } else if x < y {
+                    a += 1;
+                } else {
+                    b += 1;
+                }
+            }
+            for &i in lo.iter().chain(&hi) {
+                if !paired[i] {
+                    fixed[tied][i] = true;
+                }
+            }
+        }
+        Constraints { fixed, twin }
     }
 
-    /// Both coordinates have the same free set (one factorisation serves both).
+    /// Both coordinates have the same unknowns (one factorisation serves both).
     pub fn same_for_both(&self) -> bool {
-        self.fixed[0] == self.fixed[1]
+        self.fixed[0] == self.fixed[1] && self.twin[0] == self.twin[1]
     }
 
+    /// Unknowns of coordinate `coord` (free nodes, a seam pair counted once).
     pub fn free_count(&self, coord: usize) -> usize {
-        self.fixed[coord].iter().filter(|f| !**f).count()
+        (0..self.fixed[coord].len())
+            .filter(|&i| !self.fixed[coord][i] && self.twin[coord][i] == i)
+            .count()
     }
 }
 
@@ -112,11 +177,15 @@ pub const CG_RTOL: f64 = 1e-13;
 pub struct ReducedSystem {
     /// The coordinates (0 = u, 1 = v) this system solves for.
     pub coords: Vec<usize>,
-    /// Node of each reduced unknown.
-    free: Vec<usize>,
+    /// The nodes of each reduced unknown (one, or a seam pair): those of
+    /// unknown k are `nodes[node_start[k]..node_start[k + 1]]`.
+    node_start: Vec<usize>,
+    nodes: Vec<usize>,
     /// Reduced index of each node (usize::MAX for fixed nodes).
     index: Vec<usize>,
-    /// Slot in the full K of each entry of the reduced lower pattern.
+    /// Slots in the full K summed into each entry of the reduced lower
+    /// pattern: entry e sums `slots[slot_start[e]..slot_start[e + 1]]`.
+    slot_start: Vec<usize>,
     slots: Vec<usize>,
     values: Vec<f64>,
     chol: Cholesky,
@@ -142,7 +211,7 @@ impl std::fmt::Debug for ReducedSystem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("ReducedSystem")
             .field("coords", &self.coords)
-            .field("free", &self.free.len())
+            .field("unknowns", &self.unknowns())
             .field("cholesky", &self.chol)
             .finish()
     }
@@ -160,53 +229,93 @@ fn dot(x: &[f64], y: &[f64]) -> f64 {
 }
 
 impl ReducedSystem {
-    /// Builds the reduced pattern for the nodes with `fixed[i] == false` and
-    /// analyses it (symbolic factorisation, done once).
+    /// Builds the reduced pattern for the nodes with `fixed[i] == false`
+    /// (node i using the unknown of `twin[i]`) and analyses it (symbolic
+    /// factorisation, done once).
     pub fn new(
         asm: &Assembly,
         fixed: &[bool],
+        twin: &[usize],
         coords: Vec<usize>,
         par: faer::Par,
     ) -> Result<Self, LinearError> {
         let n = fixed.len();
         let mut index = vec![usize::MAX; n];
-        let mut free = vec![];
+        let mut count = 0;
         for i in 0..n {
-            if !fixed[i] {
-                index[i] = free.len();
-                free.push(i);
+            if !fixed[i] && twin[i] == i {
+                index[i] = count;
+                count += 1;
             }
         }
-        // Node order is kept, so for free node j (column) the lower entries are
-        // the free columns i ≥ j of its (symmetric) row.
+        for i in 0..n {
+            if !fixed[i] && twin[i] != i {
+                index[i] = index[twin[i]];
+            }
+        }
+        let mut node_start = vec![0usize; count + 1];
+        for &k in index.iter().filter(|k| **k != usize::MAX) {
+            node_start[k + 1] += 1;
+        }
+        for k in 0..count {
+            node_start[k + 1] += node_start[k];
+        }
+        let mut fill = node_start.clone();
+        let mut nodes = vec![0usize; node_start[count]];
+        for (i, &k) in index.iter().enumerate() {
+            if k != usize::MAX {
+                nodes[fill[k]] = i;
+                fill[k] += 1;
+            }
+        }
+        // column J of the lower pattern: every (I ≥ J, full slot) of the rows
+        // of J's nodes, merged by I
         let mut col_ptr = vec![0usize];
         let mut row_idx = vec![];
+        let mut slot_start = vec![0usize];
         let mut slots = vec![];
-        for &j in &free {
-            for s in asm.row_start[j]..asm.row_start[j + 1] {
-                let i = asm.col[s];
-                if i >= j && index[i] != usize::MAX {
-                    row_idx.push(index[i]);
-                    slots.push(s);
+        let mut entries: Vec<(usize, usize)> = vec![];
+        for jj in 0..count {
+            entries.clear();
+            for &j in &nodes[node_start[jj]..node_start[jj + 1]] {
+                for s in asm.row_start[j]..asm.row_start[j + 1] {
+                    let ii = index[asm.col[s]];
+                    if ii != usize::MAX && ii >= jj {
+                        entries.push((ii, s));
+                    }
                 }
+            }
+            entries.sort_unstable();
+            for (k, &(ii, s)) in entries.iter().enumerate() {
+                if k == 0 || entries[k - 1].0 != ii {
+                    if k > 0 {
+                        slot_start.push(slots.len());
+                    }
+                    row_idx.push(ii);
+                }
+                slots.push(s);
+            }
+            if !entries.is_empty() {
+                slot_start.push(slots.len());
             }
             col_ptr.push(row_idx.len());
         }
-        let m = free.len();
         let chol = Cholesky::analyse(
             LowerPattern {
-                n: m,
+                n: count,
                 col_ptr,
                 row_idx,
             },
             par,
         )?;
         Ok(Self {
-            values: vec![0.0; slots.len()],
-            rhs: vec![0.0; m * coords.len()],
+            values: vec![0.0; slot_start.len() - 1],
+            rhs: vec![0.0; count * coords.len()],
             coords,
-            free,
+            node_start,
+            nodes,
             index,
+            slot_start,
             slots,
             chol,
             usable_factor: false,
@@ -214,8 +323,12 @@ impl ReducedSystem {
         })
     }
 
+    fn nodes_of(&self, k: usize) -> &[usize] {
+        &self.nodes[self.node_start[k]..self.node_start[k + 1]]
+    }
+
     pub fn unknowns(&self) -> usize {
-        self.free.len()
+        self.node_start.len() - 1
     }
 
     pub fn factor_nnz(&self) -> usize {
@@ -224,18 +337,20 @@ impl ReducedSystem {
 
     /// y = K_ff x for the columns of x (reduced numbering, column-major).
     fn multiply(&self, asm: &Assembly, x: &[f64], y: &mut [f64], columns: usize) {
-        let m = self.free.len();
+        let m = self.unknowns();
         for k in 0..columns {
             let xk = &x[k * m..(k + 1) * m];
             y[k * m..(k + 1) * m]
                 .par_iter_mut()
-                .zip(&self.free)
-                .for_each(|(yi, &i)| {
+                .enumerate()
+                .for_each(|(ii, yi)| {
                     let mut acc = 0.0;
-                    for s in asm.row_start[i]..asm.row_start[i + 1] {
-                        let j = self.index[asm.col[s]];
-                        if j != usize::MAX {
-                            acc += asm.value(s) * xk[j];
+                    for &i in self.nodes_of(ii) {
+                        for s in asm.row_start[i]..asm.row_start[i + 1] {
+                            let j = self.index[asm.col[s]];
+                            if j != usize::MAX {
+                                acc += asm.value(s) * xk[j];
+                            }
                         }
                     }
                     *yi = acc;
@@ -253,7 +368,7 @@ impl ReducedSystem {
     /// Preconditioned CG on every column of `self.rhs`, from `x` (in/out).
     /// Returns the iterations used, or None when a column did not converge.
     fn pcg(&mut self, asm: &Assembly, x: &mut [f64]) -> Option<usize> {
-        let m = self.free.len();
+        let m = self.unknowns();
         let k = self.coords.len();
         let b = std::mem::take(&mut self.rhs);
         let mut r = vec![0.0; m * k];
@@ -286,7 +401,7 @@ impl ReducedSystem {
                 }
                 let cols = c * m..(c + 1) * m;
                 let pq = dot(&p[cols.clone()], &q[cols.clone()]);
-                if !(pq > 0.0) {
+                if pq.is_nan() || pq <= 0.0 {
                     self.rhs = b;
                     return None;
                 }
@@ -334,21 +449,29 @@ impl ReducedSystem {
         uv: &[[f64; 2]],
         out: &mut [[f64; 2]],
     ) -> Result<(), LinearError> {
-        if self.free.is_empty() {
+        let m = self.unknowns();
+        if m == 0 {
             return Ok(());
         }
-        for (v, &s) in self.values.iter_mut().zip(&self.slots) {
-            *v = asm.value(s);
-        }
-        let m = self.free.len();
+        let (slot_start, slots) = (&self.slot_start, &self.slots);
+        self.values.par_iter_mut().enumerate().for_each(|(e, v)| {
+            *v = slots[slot_start[e]..slot_start[e + 1]]
+                .iter()
+                .map(|&s| asm.value(s))
+                .sum();
+        });
+        let (node_start, nodes) = (&self.node_start, &self.nodes);
         for (k, &c) in self.coords.iter().enumerate() {
             let rhs = &mut self.rhs[k * m..(k + 1) * m];
-            rhs.par_iter_mut().zip(&self.free).for_each(|(r, &i)| {
-                let mut b = -lambda2 * asm.driving(c, i);
-                for s in asm.row_start[i]..asm.row_start[i + 1] {
-                    let j = asm.col[s];
-                    if fixed[j] {
-                        b -= asm.value(s) * uv[j][c];
+            rhs.par_iter_mut().enumerate().for_each(|(ii, r)| {
+                let mut b = 0.0;
+                for &i in &nodes[node_start[ii]..node_start[ii + 1]] {
+                    b -= lambda2 * asm.driving(c, i);
+                    for s in asm.row_start[i]..asm.row_start[i + 1] {
+                        let j = asm.col[s];
+                        if fixed[j] {
+                            b -= asm.value(s) * uv[j][c];
+                        }
                     }
                 }
                 *r = b;
@@ -359,8 +482,8 @@ impl ReducedSystem {
         if self.usable_factor {
             let mut x = vec![0.0; m * columns];
             for (k, &c) in self.coords.iter().enumerate() {
-                for (xi, &i) in x[k * m..(k + 1) * m].iter_mut().zip(&self.free) {
-                    *xi = uv[i][c];
+                for (ii, xi) in x[k * m..(k + 1) * m].iter_mut().enumerate() {
+                    *xi = uv[self.nodes_of(ii)[0]][c];
                 }
             }
             if let Some(used) = self.pcg(asm, &mut x) {
@@ -382,8 +505,10 @@ impl ReducedSystem {
             }
         };
         for (k, &c) in self.coords.iter().enumerate() {
-            for (r, &i) in x[k * m..(k + 1) * m].iter().zip(&self.free) {
-                out[i][c] = *r;
+            for (ii, r) in x[k * m..(k + 1) * m].iter().enumerate() {
+                for &i in self.nodes_of(ii) {
+                    out[i][c] = *r;
+                }
             }
         }
         Ok(())

@@ -177,19 +177,38 @@ pub(super) fn run(
     let start = Instant::now();
     let domain = surface.domain();
     let topology = Topology::build(mesh)?;
-    let constraints = Constraints::new(params.boundary, mesh, &topology, &domain);
+    let constraints = Constraints::new(
+        params.boundary,
+        mesh,
+        &topology,
+        &domain,
+        surface.periodic(),
+    );
     let mut asm = Assembly::new(mesh, params.quadrature);
     let mut systems = if constraints.same_for_both() {
         vec![ReducedSystem::new(
             &asm,
             &constraints.fixed[0],
+            &constraints.twin[0],
             vec![0, 1],
             par,
         )?]
     } else {
         vec![
-            ReducedSystem::new(&asm, &constraints.fixed[0], vec![0], par)?,
-            ReducedSystem::new(&asm, &constraints.fixed[1], vec![1], par)?,
+            ReducedSystem::new(
+                &asm,
+                &constraints.fixed[0],
+                &constraints.twin[0],
+                vec![0],
+                par,
+            )?,
+            ReducedSystem::new(
+                &asm,
+                &constraints.fixed[1],
+                &constraints.twin[1],
+                vec![1],
+                par,
+            )?,
         ]
     };
     let eparams = ElementParams {
@@ -627,5 +646,47 @@ mod tests {
         )
         .unwrap_err();
         assert!(err.to_string().contains("not positive definite"), "{err}");
+    }
+}
+
+#[cfg(test)]
+mod seam_tests {
+    use super::super::generate;
+    use super::super::surface::Builtin;
+    use super::super::{BoundaryCondition, Parallelism, Params, StopRule, adapt};
+    use super::*;
+
+    /// On the corrugated surface (periodic in u) the nodes of u = 0 and
+    /// u = 2π slide together: the seam stays closed.
+    #[test]
+    fn periodic_seam_stays_closed() {
+        let d = Builtin::Corrugated.domain();
+        let mesh = generate::structured(&d, 25, 25).unwrap();
+        let p = Params {
+            lambda2: 0.002,
+            boundary: BoundaryCondition::Sliding,
+            stop: StopRule::Iterations,
+            max_iterations: 40,
+            ..Params::default()
+        };
+        let a = adapt(
+            &mesh,
+            &Builtin::Corrugated,
+            &p,
+            Parallelism::Sequential,
+            &mut NoProgress,
+        )
+        .unwrap();
+        let nv = 25;
+        let mut moved = 0.0f64;
+        for j in 1..nv - 1 {
+            let (lo, hi) = (a.mesh.uv[j], a.mesh.uv[24 * nv + j]);
+            assert_eq!(lo[0], d.u0);
+            assert_eq!(hi[0], d.u1);
+            assert_eq!(lo[1], hi[1], "seam node pair {j} split");
+            moved = moved.max((lo[1] - mesh.uv[j][1]).abs());
+        }
+        assert!(moved > 0.0, "seam nodes must be free to slide");
+        assert_eq!(a.report.final_quality.folded_cells, 0);
     }
 }

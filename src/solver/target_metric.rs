@@ -135,7 +135,7 @@ pub fn diffusion(
         None => (1.0, 0.0, 1.0, 1.0),
         Some((c, [fu, fv])) => {
             let det_m = 1.0 + c * (fu * fu + fv * fv);
-            if !(det_m > 0.0) {
+            if det_m.is_nan() || det_m <= 0.0 {
                 return Err(TargetError::NotPositiveDefinite { value: det_m });
             }
             (1.0 + c * fu * fu, c * fu * fv, 1.0 + c * fv * fv, det_m)
@@ -152,7 +152,7 @@ pub fn diffusion(
     let g22 = mdot(c1, c1);
     let sqrt_g = det_j.abs() * det_m.sqrt();
     let scale = g11 + g22;
-    if !(sqrt_g > 1e-12 * scale) || !sqrt_g.is_finite() {
+    if !sqrt_g.is_finite() || sqrt_g <= 1e-12 * scale {
         return Err(TargetError::Degenerate { det_j });
     }
     Ok(Diffusion {
