@@ -7,4 +7,5 @@
 
 pub mod cli;
 pub mod formats;
+pub mod jobs;
 pub mod solver;

@@ -93,7 +93,7 @@ pub enum StopReason {
 }
 
 /// What an observer learns after each iteration.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IterationInfo {
     pub iteration: usize,
     pub max_iterations: usize,

@@ -1,0 +1,7 @@
+//! Jobs: the durable store and the workers that run the solver on them.
+
+pub mod store;
+
+pub use store::{
+    CancelOutcome, JobError, JobPage, JobRecord, JobStatus, JobStore, ListQuery, NewJob, StoreError,
+};

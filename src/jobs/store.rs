@@ -1,0 +1,178 @@
+//! The job store: jobs, their inputs, results and reports, behind one trait so
+//! that the embedded SQLite store and a shared PostgreSQL store are
+//! interchangeable (picked from the store URL by [`open`]).
+//!
+//! State machine: `queued → running → succeeded | failed | cancelled`, and
+//! `queued → cancelled`. A running job goes back to `queued` when the service
+//! hands it back (shutdown) or restarts after a crash ([`JobStore::requeue_running`]).
+//! Writes that finish a job only apply while it is `running`, so a late
+//! result can never overwrite a cancellation.
+
+use serde::{Deserialize, Serialize};
+
+use crate::solver::IterationInfo;
+
+/// Where a job is in its life.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum JobStatus {
+    Queued,
+    Running,
+    Succeeded,
+    Failed,
+    Cancelled,
+}
+
+impl JobStatus {
+    pub const ALL: [JobStatus; 5] = [
+        JobStatus::Queued,
+        JobStatus::Running,
+        JobStatus::Succeeded,
+        JobStatus::Failed,
+        JobStatus::Cancelled,
+    ];
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobStatus::Queued => "queued",
+            JobStatus::Running => "running",
+            JobStatus::Succeeded => "succeeded",
+            JobStatus::Failed => "failed",
+            JobStatus::Cancelled => "cancelled",
+        }
+    }
+
+    pub fn parse(s: &str) -> Option<JobStatus> {
+        JobStatus::ALL.into_iter().find(|j| j.as_str() == s)
+    }
+
+    /// Succeeded, failed or cancelled: nothing more will happen to the job.
+    pub fn is_final(self) -> bool {
+        matches!(
+            self,
+            JobStatus::Succeeded | JobStatus::Failed | JobStatus::Cancelled
+        )
+    }
+}
+
+impl std::fmt::Display for JobStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// Why a job failed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JobError {
+    /// A stable word: `invalid_input`, `solver`, `timeout`, `internal`.
+    pub kind: String,
+    pub message: String,
+}
+
+/// A job as stored.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JobRecord {
+    pub id: String,
+    pub status: JobStatus,
+    /// What to do: `{"surface": …, "params": …, "mesh": {"nodes", "cells", "source"}}`.
+    pub spec: serde_json::Value,
+    /// Milliseconds since the Unix epoch.
+    pub created_at_ms: i64,
+    pub started_at_ms: Option<i64>,
+    pub finished_at_ms: Option<i64>,
+    /// The last iteration's progress of a running (or finished) job.
+    pub progress: Option<IterationInfo>,
+    pub error: Option<JobError>,
+    /// How many times a worker has claimed the job.
+    pub attempts: u32,
+    /// A cancellation was asked for while the job was running.
+    pub cancel_requested: bool,
+}
+
+/// A job to enqueue: its description and its input mesh (JSON mesh format).
+#[derive(Clone, Debug)]
+pub struct NewJob {
+    pub spec: serde_json::Value,
+    pub input: Vec<u8>,
+}
+
+/// A page of the job list, newest first.
+#[derive(Clone, Debug, Default)]
+pub struct ListQuery {
+    pub status: Option<JobStatus>,
+    /// At most this many jobs (the caller bounds it).
+    pub limit: usize,
+    /// Continue after this cursor (from [`JobPage::next`]).
+    pub after: Option<String>,
+}
+
+#[derive(Clone, Debug)]
+pub struct JobPage {
+    pub jobs: Vec<JobRecord>,
+    /// Cursor of the next page, if there is one.
+    pub next: Option<String>,
+}
+
+/// What a cancellation request did.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CancelOutcome {
+    /// The job was queued and is now cancelled.
+    Cancelled(JobRecord),
+    /// The job is running; its worker will stop within one iteration.
+    Requested(JobRecord),
+    /// The job had already finished; nothing changed.
+    Finished(JobRecord),
+    NotFound,
+}
+
+/// A store failure.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("the queue is full ({capacity} jobs waiting)")]
+    QueueFull { capacity: usize },
+    #[error("the job store is unavailable: {0}")]
+    Unavailable(String),
+    #[error("the job store failed: {0}")]
+    Backend(String),
+    #[error("unsupported store URL '{0}' (expected sqlite://PATH or postgres://…)")]
+    BadUrl(String),
+}
+
+/// Persistent jobs. Every method is atomic.
+#[async_trait::async_trait]
+pub trait JobStore: Send + Sync + 'static {
+    /// Adds a queued job, unless `queue_capacity` jobs are already queued.
+    async fn enqueue(&self, job: NewJob, queue_capacity: usize) -> Result<JobRecord, StoreError>;
+    async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError>;
+    /// Jobs newest first (by creation time, then id), optionally of one status.
+    async fn list(&self, query: &ListQuery) -> Result<JobPage, StoreError>;
+    async fn input(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError>;
+    /// The adapted mesh (JSON mesh format) of a succeeded job.
+    async fn result(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError>;
+    /// The report (JSON) of a succeeded job.
+    async fn report(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError>;
+    /// Moves the oldest queued job to `running` (attempts + 1, started now)
+    /// and returns it with its input; `None` when nothing is queued.
+    async fn claim(&self, worker: &str) -> Result<Option<(JobRecord, Vec<u8>)>, StoreError>;
+    /// Records a running job's progress; returns true when a cancellation was requested.
+    async fn progress(&self, id: &str, progress: &IterationInfo) -> Result<bool, StoreError>;
+    /// running → succeeded with its result and report. False if it was not running.
+    async fn complete(&self, id: &str, result: &[u8], report: &[u8]) -> Result<bool, StoreError>;
+    /// running → failed. False if it was not running.
+    async fn fail(&self, id: &str, error: &JobError) -> Result<bool, StoreError>;
+    /// Asks for a job's cancellation (see [`CancelOutcome`]).
+    async fn cancel(&self, id: &str) -> Result<CancelOutcome, StoreError>;
+    /// running → cancelled, when a worker stopped on a request. False if it was not running.
+    async fn finish_cancelled(&self, id: &str) -> Result<bool, StoreError>;
+    /// running → queued: a worker hands a job back (shutdown). False if it was not running.
+    async fn requeue(&self, id: &str) -> Result<bool, StoreError>;
+    /// Every running job → queued; on start, after a crash. Returns how many.
+    async fn requeue_running(&self) -> Result<u64, StoreError>;
+    /// Deletes a finished job and its data. False if there is no such job;
+    /// an unfinished job is not deleted (cancel it first).
+    async fn delete(&self, id: &str) -> Result<bool, StoreError>;
+    /// How many jobs are in each status.
+    async fn counts(&self) -> Result<Vec<(JobStatus, u64)>, StoreError>;
+    /// Checks that the store answers.
+    async fn ping(&self) -> Result<(), StoreError>;
+}
