@@ -6,6 +6,8 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod cli;
+pub mod config;
 pub mod formats;
+pub mod http;
 pub mod jobs;
 pub mod solver;

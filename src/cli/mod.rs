@@ -10,6 +10,7 @@
 mod adapt;
 mod input;
 mod quality;
+mod serve;
 
 use std::ffi::OsString;
 use std::path::PathBuf;
@@ -38,6 +39,8 @@ pub enum Command {
     Quality(QualityArgs),
     /// List the built-in surfaces as JSON.
     Surfaces,
+    /// Run the HTTP service with its job workers.
+    Serve(crate::config::ServeConfig),
 }
 
 /// Where the input mesh comes from.
@@ -243,6 +246,7 @@ where
     let result = match cli.command {
         Command::Adapt(args) => adapt::run_adapt(&args),
         Command::Quality(args) => quality::run_quality(&args),
+        Command::Serve(config) => serve::run_serve(&config),
         Command::Surfaces => {
             let list = crate::solver::surface::catalog();
             println!(

@@ -298,6 +298,40 @@ fn merge(a: Corners, b: Corners) -> Corners {
     }
 }
 
+/// The quality report of a mesh on a surface, as `beltrami quality` prints it
+/// and `POST /v1/quality` returns it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct QualityReport {
+    pub surface: super::surface::SurfaceInfo,
+    pub cells: usize,
+    /// The mesh was clockwise as a whole and was read reversed.
+    pub reoriented: bool,
+    #[serde(flatten)]
+    pub quality: QualitySummary,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per_cell: Option<Vec<CellQuality>>,
+}
+
+impl QualityReport {
+    /// Validates `mesh` for `surface` (reorienting a clockwise mesh) and
+    /// measures it.
+    pub fn of(
+        mesh: &mut super::mesh::Mesh,
+        surface: &dyn Surface,
+        per_cell: bool,
+    ) -> Result<QualityReport, super::mesh::MeshError> {
+        let check = mesh.validate(&surface.domain())?;
+        let (summary, cells) = assess(&mesh.cells, &mesh.uv, surface);
+        Ok(QualityReport {
+            surface: surface.info(),
+            cells: mesh.cells.len(),
+            reoriented: check.reoriented,
+            quality: summary,
+            per_cell: per_cell.then_some(cells),
+        })
+    }
+}
+
 /// Quality of a mesh on a surface: positions from x(u, v), then [`evaluate`].
 pub fn assess(
     cells: &[Cell],

@@ -1,0 +1,61 @@
+//! `beltrami serve`: the HTTP service with its workers.
+
+use super::CliError;
+use crate::config::{LogFormat, ServeConfig};
+use crate::http;
+
+/// Sets up logging: `RUST_LOG` filters (default `info`), plain or JSON lines.
+pub fn init_logging(format: LogFormat) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let _ = match format {
+        LogFormat::Plain => builder.try_init(),
+        LogFormat::Json => builder.json().flatten_event(true).try_init(),
+    };
+}
+
+/// Completes on SIGTERM or Ctrl-C.
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {}
+        _ = term => {}
+    }
+    tracing::info!("shutting down: no new requests; running jobs go back to the queue");
+}
+
+pub fn run_serve(config: &ServeConfig) -> Result<(), CliError> {
+    init_logging(config.log_format);
+    if config.queue_capacity == 0 {
+        return Err(CliError::input("--queue-capacity must be at least 1"));
+    }
+    if config.workers == Some(0) {
+        return Err(CliError::input("--workers must be at least 1"));
+    }
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| CliError::Failure(format!("cannot start the runtime: {e}")))?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(config.addr)
+            .await
+            .map_err(|e| CliError::Failure(format!("cannot listen on {}: {e}", config.addr)))?;
+        http::launch_with_tcp_listener(config.clone(), listener, shutdown_signal())
+            .await
+            .map_err(|e| CliError::Failure(e.to_string()))
+    })
+}

@@ -1,0 +1,108 @@
+//! Settings of the service, from flags or `BELTRAMI_*` environment variables.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+use clap::{Args, ValueEnum};
+
+/// How logs are written.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ValueEnum)]
+pub enum LogFormat {
+    /// Human-readable lines.
+    #[default]
+    Plain,
+    /// One JSON object per line.
+    Json,
+}
+
+/// Bounds on what one request may ask for.
+#[derive(Clone, Debug, Args)]
+pub struct Limits {
+    /// Largest request body in bytes.
+    #[arg(long, env = "BELTRAMI_MAX_BODY_BYTES", default_value_t = 256 * 1024 * 1024)]
+    pub max_body_bytes: usize,
+    /// Most nodes in one mesh.
+    #[arg(long, env = "BELTRAMI_MAX_NODES", default_value_t = 2_000_000)]
+    pub max_nodes: usize,
+    /// Most cells in one mesh.
+    #[arg(long, env = "BELTRAMI_MAX_CELLS", default_value_t = 4_000_000)]
+    pub max_cells: usize,
+    /// Most Picard iterations one job may ask for.
+    #[arg(long, env = "BELTRAMI_MAX_ITERATIONS", default_value_t = 10_000)]
+    pub max_iterations: usize,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Self {
+            max_body_bytes: 256 * 1024 * 1024,
+            max_nodes: 2_000_000,
+            max_cells: 4_000_000,
+            max_iterations: 10_000,
+        }
+    }
+}
+
+/// `beltrami serve` settings.
+#[derive(Clone, Debug, Args)]
+pub struct ServeConfig {
+    /// Address to listen on.
+    #[arg(long, env = "BELTRAMI_ADDR", default_value = "127.0.0.1:8080")]
+    pub addr: SocketAddr,
+    /// Folder of the embedded store.
+    #[arg(long, env = "BELTRAMI_DATA", default_value = "./beltrami-data")]
+    pub data: PathBuf,
+    /// Job store URL; default: sqlite://DATA/jobs.db.
+    #[arg(long, env = "BELTRAMI_STORE")]
+    pub store: Option<String>,
+    /// Worker tasks running jobs (default: one per core).
+    #[arg(long, env = "BELTRAMI_WORKERS")]
+    pub workers: Option<usize>,
+    /// Threads each solve may use (default: cores / workers, at least 1).
+    #[arg(long, env = "BELTRAMI_SOLVER_THREADS")]
+    pub solver_threads: Option<usize>,
+    /// Queued jobs at most; more submissions get 503 with Retry-After.
+    #[arg(long, env = "BELTRAMI_QUEUE_CAPACITY", default_value_t = 1000)]
+    pub queue_capacity: usize,
+    #[command(flatten)]
+    pub limits: Limits,
+    /// Log format.
+    #[arg(long, env = "BELTRAMI_LOG_FORMAT", value_enum, default_value_t = LogFormat::Plain)]
+    pub log_format: LogFormat,
+}
+
+impl ServeConfig {
+    /// Settings for tests and embedding: a data folder, defaults otherwise.
+    pub fn with_data(data: PathBuf) -> Self {
+        Self {
+            addr: "127.0.0.1:0".parse().expect("valid address"),
+            data,
+            store: None,
+            workers: None,
+            solver_threads: None,
+            queue_capacity: 1000,
+            limits: Limits::default(),
+            log_format: LogFormat::Plain,
+        }
+    }
+
+    pub fn cores() -> usize {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    }
+
+    pub fn worker_count(&self) -> usize {
+        self.workers.unwrap_or_else(Self::cores)
+    }
+
+    pub fn threads_per_solve(&self) -> usize {
+        self.solver_threads
+            .unwrap_or_else(|| (Self::cores() / self.worker_count().max(1)).max(1))
+    }
+
+    /// The store URL: `--store`, or the SQLite file in the data folder.
+    pub fn store_url(&self) -> String {
+        self.store
+            .clone()
+            .unwrap_or_else(|| format!("sqlite://{}", self.data.join("jobs.db").display()))
+    }
+}

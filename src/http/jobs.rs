@@ -1,0 +1,435 @@
+//! `/v1/jobs`: submit, list, inspect, cancel and delete jobs; results,
+//! reports and progress events.
+
+use std::convert::Infallible;
+use std::time::Duration;
+
+use axum::Json;
+use axum::body::Bytes;
+use axum::extract::rejection::BytesRejection;
+use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::response::{IntoResponse, Response};
+use axum::routing::get;
+use axum::Router;
+use futures_util::stream::{self, Stream};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use super::AppState;
+use super::error::{ApiError, ApiResult};
+use super::submit;
+use crate::formats::{gltf, json as json_mesh};
+use crate::jobs::{CancelOutcome, JobRecord, JobSpec, JobStatus, ListQuery, NewJob};
+use crate::solver::quality;
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/jobs", get(list).post(submit))
+        .route("/v1/jobs/{id}", get(status).delete(cancel_or_delete))
+        .route("/v1/jobs/{id}/result", get(result))
+        .route("/v1/jobs/{id}/report", get(report))
+        .route("/v1/jobs/{id}/events", get(events))
+}
+
+/// RFC 3339 time of a millisecond timestamp.
+fn time(ms: i64) -> String {
+    let t = std::time::UNIX_EPOCH + Duration::from_millis(ms.max(0) as u64);
+    humantime::format_rfc3339_millis(t).to_string()
+}
+
+/// A job as the API shows it.
+#[derive(Serialize)]
+pub struct JobView {
+    pub id: String,
+    pub status: JobStatus,
+    pub created_at: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub started_at: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub finished_at: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub progress: Option<crate::solver::IterationInfo>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<crate::jobs::JobError>,
+    pub attempts: u32,
+    pub cancel_requested: bool,
+    pub surface: serde_json::Value,
+    pub params: serde_json::Value,
+    pub mesh: serde_json::Value,
+    pub links: serde_json::Value,
+}
+
+impl JobView {
+    pub fn of(job: &JobRecord) -> JobView {
+        let base = format!("/v1/jobs/{}", job.id);
+        let part = |k: &str| job.spec.get(k).cloned().unwrap_or(serde_json::Value::Null);
+        JobView {
+            id: job.id.clone(),
+            status: job.status,
+            created_at: time(job.created_at_ms),
+            started_at: job.started_at_ms.map(time),
+            finished_at: job.finished_at_ms.map(time),
+            progress: job.progress,
+            error: job.error.clone(),
+            attempts: job.attempts,
+            cancel_requested: job.cancel_requested,
+            surface: part("surface"),
+            params: part("params"),
+            mesh: part("mesh"),
+            links: json!({
+                "self": base,
+                "result": format!("{base}/result"),
+                "report": format!("{base}/report"),
+                "events": format!("{base}/events"),
+            }),
+        }
+    }
+}
+
+fn content_type(headers: &HeaderMap) -> String {
+    headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("")
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase()
+}
+
+/// The body as bytes, with an over-limit body as a 413 problem.
+pub fn body_bytes(body: Result<Bytes, BytesRejection>) -> ApiResult<Bytes> {
+    body.map_err(|e| {
+        if e.status() == StatusCode::PAYLOAD_TOO_LARGE {
+            ApiError::too_large(format!("the request body is over the limit: {e}"))
+        } else {
+            ApiError::bad_request("invalid-body", e.body_text())
+        }
+    })
+}
+
+/// `POST /v1/jobs`.
+async fn submit(State(state): State<AppState>, req: Request) -> ApiResult<Response> {
+    let ct = content_type(req.headers());
+    let limits = state.config.limits.clone();
+    let sub = match ct.as_str() {
+        "application/json" => {
+            let body = body_bytes(Bytes::from_request(req, &state).await)?;
+            tokio::task::spawn_blocking(move || submit::from_json(&body, &limits))
+                .await
+                .map_err(ApiError::internal)??
+        }
+        "multipart/form-data" => {
+            let mp = Multipart::from_request(req, &state)
+                .await
+                .map_err(|e| ApiError::bad_request("invalid-multipart", e.body_text()))?;
+            submit::from_multipart(mp, &limits).await?
+        }
+        "" => {
+            return Err(ApiError::unsupported_media_type(
+                "no Content-Type: send application/json or multipart/form-data",
+            ));
+        }
+        other => {
+            return Err(ApiError::unsupported_media_type(format!(
+                "Content-Type '{other}' is not accepted: send application/json or multipart/form-data"
+            )));
+        }
+    };
+    let spec = serde_json::to_value(&sub.spec).expect("serialisable");
+    let input = tokio::task::spawn_blocking(move || json_mesh::encode(&sub.mesh, sub.surface.as_ref()))
+        .await
+        .map_err(ApiError::internal)?;
+    let job = state
+        .store
+        .enqueue(NewJob { spec, input }, state.config.queue_capacity)
+        .await?;
+    state.wake.notify_one();
+    tracing::info!(id = %job.id, "job queued");
+    let view = JobView::of(&job);
+    let location = HeaderValue::from_str(&format!("/v1/jobs/{}", job.id)).expect("ascii id");
+    let mut res = (StatusCode::ACCEPTED, Json(json!({"id": view.id, "status": view.status, "links": view.links}))).into_response();
+    res.headers_mut().insert(header::LOCATION, location);
+    Ok(res)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ListParams {
+    status: Option<String>,
+    limit: Option<usize>,
+    cursor: Option<String>,
+}
+
+/// Most jobs on one page.
+pub const MAX_PAGE: usize = 500;
+
+/// `GET /v1/jobs`.
+async fn list(
+    State(state): State<AppState>,
+    query: Result<Query<ListParams>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Json<serde_json::Value>> {
+    let Query(q) = query.map_err(|e| ApiError::invalid("invalid-query", "query", e.body_text()))?;
+    let status = match q.status.as_deref() {
+        None => None,
+        Some(s) => Some(JobStatus::parse(s).ok_or_else(|| {
+            ApiError::invalid(
+                "invalid-query",
+                "status",
+                format!("unknown status '{s}' (queued, running, succeeded, failed, cancelled)"),
+            )
+        })?),
+    };
+    let limit = q.limit.unwrap_or(50);
+    if limit == 0 || limit > MAX_PAGE {
+        return Err(ApiError::invalid("invalid-query", "limit", format!("limit must be between 1 and {MAX_PAGE}")));
+    }
+    let page = state.store.list(&ListQuery { status, limit, after: q.cursor }).await?;
+    let next = page.next.as_ref().map(|c| {
+        let mut link = format!("/v1/jobs?limit={limit}&cursor={c}");
+        if let Some(s) = status {
+            link.push_str(&format!("&status={s}"));
+        }
+        link
+    });
+    Ok(Json(json!({
+        "jobs": page.jobs.iter().map(JobView::of).collect::<Vec<_>>(),
+        "next_cursor": page.next,
+        "links": {"next": next},
+    })))
+}
+
+async fn find(state: &AppState, id: &str) -> ApiResult<JobRecord> {
+    state.store.get(id).await?.ok_or_else(|| ApiError::job_not_found(id))
+}
+
+/// `GET /v1/jobs/{id}`.
+async fn status(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<JobView>> {
+    Ok(Json(JobView::of(&find(&state, &id).await?)))
+}
+
+/// `DELETE /v1/jobs/{id}`: cancels a queued or running job; deletes a finished one.
+async fn cancel_or_delete(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    match state.store.cancel(&id).await? {
+        CancelOutcome::NotFound => Err(ApiError::job_not_found(&id)),
+        CancelOutcome::Cancelled(job) => Ok((StatusCode::OK, Json(JobView::of(&job))).into_response()),
+        CancelOutcome::Requested(job) => {
+            state.running.cancel(&id);
+            Ok((StatusCode::ACCEPTED, Json(JobView::of(&job))).into_response())
+        }
+        CancelOutcome::Finished(_) => {
+            if state.store.delete(&id).await? {
+                Ok(StatusCode::NO_CONTENT.into_response())
+            } else {
+                Err(ApiError::job_not_found(&id))
+            }
+        }
+    }
+}
+
+fn not_finished(job: &JobRecord) -> ApiError {
+    match job.status {
+        JobStatus::Queued | JobStatus::Running => ApiError::conflict(
+            "not-finished",
+            format!("job {} is {}; its result is there once it has succeeded", job.id, job.status),
+        ),
+        _ => ApiError::conflict(
+            "no-result",
+            format!("job {} {}; it has no result", job.id, job.status),
+        ),
+    }
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ResultParams {
+    format: Option<String>,
+}
+
+/// The result formats, by media type and `?format=` name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ResultFormat {
+    Json,
+    Glb,
+    Gltf,
+}
+
+impl ResultFormat {
+    fn media_type(self) -> &'static str {
+        match self {
+            ResultFormat::Json => "application/json",
+            ResultFormat::Glb => "model/gltf-binary",
+            ResultFormat::Gltf => "model/gltf+json",
+        }
+    }
+
+    fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "json" => Some(ResultFormat::Json),
+            "glb" => Some(ResultFormat::Glb),
+            "gltf" => Some(ResultFormat::Gltf),
+            _ => None,
+        }
+    }
+
+    /// The first acceptable type of an `Accept` header (no header or `*/*`: JSON).
+    fn negotiate(accept: Option<&str>) -> Option<Self> {
+        let Some(accept) = accept else { return Some(ResultFormat::Json) };
+        let mut best: Option<(f32, Self)> = None;
+        for item in accept.split(',') {
+            let mut parts = item.split(';');
+            let ty = parts.next().unwrap_or("").trim().to_ascii_lowercase();
+            let q = parts
+                .filter_map(|p| p.trim().strip_prefix("q=").and_then(|v| v.parse::<f32>().ok()))
+                .next()
+                .unwrap_or(1.0);
+            let f = match ty.as_str() {
+                "application/json" | "*/*" | "application/*" => ResultFormat::Json,
+                "model/gltf-binary" => ResultFormat::Glb,
+                "model/gltf+json" | "model/*" => ResultFormat::Gltf,
+                _ => continue,
+            };
+            if q > 0.0 && best.is_none_or(|(bq, _)| q > bq) {
+                best = Some((q, f));
+            }
+        }
+        best.map(|(_, f)| f)
+    }
+}
+
+/// `GET /v1/jobs/{id}/result`.
+async fn result(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    query: Result<Query<ResultParams>, axum::extract::rejection::QueryRejection>,
+    headers: HeaderMap,
+) -> ApiResult<Response> {
+    let Query(q) = query.map_err(|e| ApiError::invalid("invalid-query", "query", e.body_text()))?;
+    let format = match q.format.as_deref() {
+        Some(name) => ResultFormat::from_name(name).ok_or_else(|| {
+            ApiError::invalid("invalid-query", "format", format!("unknown format '{name}' (json, glb, gltf)"))
+        })?,
+        None => ResultFormat::negotiate(headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()))
+            .ok_or_else(|| {
+                ApiError::not_acceptable("the result is available as application/json, model/gltf-binary or model/gltf+json")
+            })?,
+    };
+    let job = find(&state, &id).await?;
+    if job.status != JobStatus::Succeeded {
+        return Err(not_finished(&job));
+    }
+    let bytes = state.store.result(&id).await?.ok_or_else(|| not_finished(&job))?;
+    let body = match format {
+        ResultFormat::Json => bytes,
+        ResultFormat::Glb | ResultFormat::Gltf => {
+            let spec: JobSpec = serde_json::from_value(job.spec.clone()).map_err(ApiError::internal)?;
+            tokio::task::spawn_blocking(move || -> ApiResult<Vec<u8>> {
+                let surface = spec.surface.build().map_err(ApiError::internal)?;
+                let mut mesh = json_mesh::decode(&bytes).map_err(ApiError::internal)?;
+                let q = quality::QualityReport::of(&mut mesh, surface.as_ref(), true).map_err(ApiError::internal)?;
+                let per_cell = q.per_cell.unwrap_or_default();
+                Ok(match format {
+                    ResultFormat::Glb => gltf::encode_glb(&mesh, surface.as_ref(), Some(&per_cell)),
+                    _ => gltf::encode_gltf(&mesh, surface.as_ref(), Some(&per_cell)),
+                })
+            })
+            .await
+            .map_err(ApiError::internal)??
+        }
+    };
+    let mut res = body.into_response();
+    res.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(format.media_type()));
+    res.headers_mut().insert(header::VARY, HeaderValue::from_static("accept"));
+    Ok(res)
+}
+
+/// `GET /v1/jobs/{id}/report`.
+async fn report(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+    let job = find(&state, &id).await?;
+    if job.status != JobStatus::Succeeded {
+        return Err(not_finished(&job));
+    }
+    let bytes = state.store.report(&id).await?.ok_or_else(|| not_finished(&job))?;
+    let mut res = bytes.into_response();
+    res.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    Ok(res)
+}
+
+/// How often the event stream looks at the job.
+pub const EVENT_POLL: Duration = Duration::from_millis(200);
+
+/// `GET /v1/jobs/{id}/events`: Server-Sent Events. An `update` event with the
+/// job (as `GET /v1/jobs/{id}` shows it) whenever its status or progress
+/// changes, and an `end` event once it has finished; the stream then closes.
+/// It also closes when the server shuts down.
+async fn events(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
+    let first = find(&state, &id).await?;
+    struct S {
+        state: AppState,
+        id: String,
+        last: Option<(JobStatus, Option<usize>)>,
+        pending: Option<JobRecord>,
+        done: bool,
+    }
+    let init = S { state, id, last: None, pending: Some(first), done: false };
+    let stream = stream::unfold(init, |mut s| async move {
+        if s.done {
+            return None;
+        }
+        loop {
+            let job = match s.pending.take() {
+                Some(j) => Some(j),
+                None => {
+                    tokio::select! {
+                        _ = tokio::time::sleep(EVENT_POLL) => {}
+                        _ = s.state.shutdown.cancelled() => return None,
+                    }
+                    match s.state.store.get(&s.id).await {
+                        Ok(j) => j,
+                        Err(_) => continue,
+                    }
+                }
+            };
+            let Some(job) = job else {
+                // deleted meanwhile
+                s.done = true;
+                return Some((Ok(Event::default().event("end").data("{}")), s));
+            };
+            let key = (job.status, job.progress.map(|p| p.iteration));
+            if job.status.is_final() {
+                s.done = true;
+                let data = serde_json::to_string(&JobView::of(&job)).expect("serialisable");
+                return Some((Ok(Event::default().event("end").data(data)), s));
+            }
+            if s.last != Some(key) {
+                s.last = Some(key);
+                let data = serde_json::to_string(&JobView::of(&job)).expect("serialisable");
+                return Some((Ok(Event::default().event("update").data(data)), s));
+            }
+        }
+    });
+    Ok(Sse::new(stream).keep_alive(KeepAlive::default()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ResultFormat;
+
+    #[test]
+    fn accept_negotiation() {
+        assert_eq!(ResultFormat::negotiate(None), Some(ResultFormat::Json));
+        assert_eq!(ResultFormat::negotiate(Some("model/gltf-binary")), Some(ResultFormat::Glb));
+        assert_eq!(
+            ResultFormat::negotiate(Some("model/gltf+json;q=0.5, model/gltf-binary;q=0.9")),
+            Some(ResultFormat::Glb)
+        );
+        assert_eq!(ResultFormat::negotiate(Some("*/*")), Some(ResultFormat::Json));
+        assert_eq!(ResultFormat::negotiate(Some("text/html")), None);
+    }
+}

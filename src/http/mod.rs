@@ -1,0 +1,161 @@
+//! The HTTP service: API v1 over axum, one `router()` per resource module,
+//! one error type ([`error::ApiError`], RFC 9457 problems), and
+//! [`launch_with_tcp_listener`] so that tests and embedders hand in the
+//! socket and the shutdown signal.
+
+pub mod error;
+pub mod health;
+pub mod jobs;
+pub mod metrics;
+pub mod quality;
+pub mod submit;
+
+use std::future::Future;
+use std::sync::Arc;
+
+use axum::Router;
+use axum::extract::DefaultBodyLimit;
+use axum::http::{HeaderName, Request};
+use tokio::net::TcpListener;
+use tokio::sync::Notify;
+use tokio_util::sync::CancellationToken;
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, RequestId, SetRequestIdLayer};
+use tower_http::trace::TraceLayer;
+use tracing::info;
+
+use crate::config::ServeConfig;
+use crate::jobs::store::{self, JobStore, StoreError};
+use crate::jobs::worker::{Running, WorkerContext, spawn_workers};
+use error::ApiError;
+use metrics::Metrics;
+
+/// Every route of [`router`] as (method, path template), in the form
+/// `openapi.yaml` uses. The contract test checks this list against the
+/// file and against the running router.
+pub const ROUTES: &[(&str, &str)] = &[
+    ("POST", "/v1/jobs"),
+    ("GET", "/v1/jobs"),
+    ("GET", "/v1/jobs/{id}"),
+    ("DELETE", "/v1/jobs/{id}"),
+    ("GET", "/v1/jobs/{id}/result"),
+    ("GET", "/v1/jobs/{id}/report"),
+    ("GET", "/v1/jobs/{id}/events"),
+    ("POST", "/v1/quality"),
+    ("GET", "/v1/surfaces"),
+    ("GET", "/healthz"),
+    ("GET", "/readyz"),
+    ("GET", "/metrics"),
+];
+
+/// What every handler can reach.
+#[derive(Clone)]
+pub struct AppState {
+    pub store: Arc<dyn JobStore>,
+    pub config: Arc<ServeConfig>,
+    /// Wakes an idle worker when a job is queued.
+    pub wake: Arc<Notify>,
+    /// Cancelled when the server shuts down (ends event streams).
+    pub shutdown: CancellationToken,
+    pub running: Running,
+    pub metrics: Arc<Metrics>,
+}
+
+/// The whole API.
+pub fn router(state: AppState) -> Router {
+    let x_request_id = HeaderName::from_static("x-request-id");
+    let body_limit = state.config.limits.max_body_bytes;
+    Router::new()
+        .merge(jobs::router())
+        .merge(quality::router())
+        .merge(health::router())
+        .fallback(|| async { ApiError::not_found("no such route") })
+        .method_not_allowed_fallback(|| async { ApiError::method_not_allowed() })
+        .layer(axum::middleware::from_fn_with_state(state.clone(), metrics::track))
+        .layer(DefaultBodyLimit::max(body_limit))
+        .layer(PropagateRequestIdLayer::new(x_request_id.clone()))
+        .layer(TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {
+            let id = req
+                .extensions()
+                .get::<RequestId>()
+                .and_then(|id| id.header_value().to_str().ok())
+                .unwrap_or("-")
+                .to_string();
+            tracing::info_span!("request", method = %req.method(), uri = %req.uri(), request_id = %id)
+        }))
+        .layer(SetRequestIdLayer::new(x_request_id, MakeRequestUuid))
+        .with_state(state)
+}
+
+/// Why the service could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("{0}")]
+    Store(#[from] StoreError),
+    #[error("cannot create the data folder '{path}': {source}")]
+    DataFolder { path: String, source: std::io::Error },
+    #[error("server: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Opens the store, hands crashed jobs back to the queue, starts the
+/// workers and serves on `listener` until `shutdown` completes; then stops
+/// accepting, stops the running solves and hands their jobs back to the
+/// queue, and returns.
+pub async fn launch_with_tcp_listener(
+    config: ServeConfig,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    if config.store.is_none() {
+        std::fs::create_dir_all(&config.data).map_err(|source| ServeError::DataFolder {
+            path: config.data.display().to_string(),
+            source,
+        })?;
+    }
+    let store = store::open(&config.store_url()).await?;
+    let requeued = store.requeue_running().await?;
+    if requeued > 0 {
+        info!(requeued, "jobs that were running when the service stopped are queued again");
+    }
+    let token = CancellationToken::new();
+    let metrics = Arc::new(Metrics::default());
+    let state = AppState {
+        store: store.clone(),
+        config: Arc::new(config),
+        wake: Arc::new(Notify::new()),
+        shutdown: token.clone(),
+        running: Running::default(),
+        metrics: metrics.clone(),
+    };
+    let ctx = WorkerContext {
+        store,
+        wake: state.wake.clone(),
+        shutdown: token.clone(),
+        running: state.running.clone(),
+        threads_per_solve: state.config.threads_per_solve(),
+        observer: metrics,
+    };
+    let workers = spawn_workers(&ctx, state.config.worker_count());
+    info!(
+        addr = %listener.local_addr()?,
+        workers = workers.len(),
+        threads_per_solve = ctx.threads_per_solve,
+        store = %state.config.store_url(),
+        "beltrami is serving"
+    );
+    let app = router(state);
+    let stop = token.clone();
+    tokio::spawn(async move {
+        shutdown.await;
+        stop.cancel();
+    });
+    let graceful = token.clone();
+    axum::serve(listener, app)
+        .with_graceful_shutdown(async move { graceful.cancelled().await })
+        .await?;
+    for w in workers {
+        let _ = w.await;
+    }
+    info!("beltrami stopped");
+    Ok(())
+}

@@ -1,0 +1,214 @@
+//! Worker tasks: claim jobs from the store and run the solver on them.
+//!
+//! The solver runs on the blocking thread pool (`spawn_blocking`), never on
+//! the async runtime, so the API stays responsive while every core computes.
+//! Progress goes from the solver's callback through a `watch` channel (only
+//! the latest value is kept) and is written to the store at most every
+//! [`PROGRESS_INTERVAL`]. Cancellation reaches the solver through a flag its
+//! callback reads after every iteration: set at once by a `DELETE` on this
+//! node ([`Running`]), or by the store's cancel-requested mark at the next
+//! progress write. On shutdown running solves are stopped and their jobs
+//! handed back to the queue; a solve is deterministic, so the re-run gives
+//! the same result.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use tokio::sync::{Notify, watch};
+use tokio::task::JoinHandle;
+use tokio_util::sync::CancellationToken;
+use tracing::{Instrument, info, warn};
+
+use super::spec::JobSpec;
+use super::store::{JobError, JobRecord, JobStore};
+use crate::formats::json;
+use crate::solver::{self, Control, IterationInfo, Parallelism, SolveError};
+
+/// How often a running job's progress is written to the store.
+pub const PROGRESS_INTERVAL: Duration = Duration::from_millis(200);
+/// How long an idle worker waits before asking the store again (a
+/// submission on this node wakes it at once).
+pub const IDLE_POLL: Duration = Duration::from_secs(1);
+
+/// Cancellation flags of the jobs running on this node, by job id.
+#[derive(Clone, Default)]
+pub struct Running(Arc<Mutex<HashMap<String, Arc<AtomicBool>>>>);
+
+impl Running {
+    /// Asks the local solve of job `id` to stop; false if it does not run here.
+    pub fn cancel(&self, id: &str) -> bool {
+        match self.0.lock().expect("lock").get(id) {
+            Some(flag) => {
+                flag.store(true, Ordering::SeqCst);
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn insert(&self, id: &str) -> Arc<AtomicBool> {
+        let flag = Arc::new(AtomicBool::new(false));
+        self.0.lock().expect("lock").insert(id.to_string(), flag.clone());
+        flag
+    }
+
+    fn remove(&self, id: &str) {
+        self.0.lock().expect("lock").remove(id);
+    }
+}
+
+/// Observes finished jobs (for metrics).
+pub trait JobObserver: Send + Sync + 'static {
+    fn finished(&self, status: &'static str, seconds: f64);
+}
+
+/// Everything a worker needs.
+#[derive(Clone)]
+pub struct WorkerContext {
+    pub store: Arc<dyn JobStore>,
+    pub wake: Arc<Notify>,
+    pub shutdown: CancellationToken,
+    pub running: Running,
+    pub threads_per_solve: usize,
+    pub observer: Arc<dyn JobObserver>,
+}
+
+/// Starts `n` worker tasks.
+pub fn spawn_workers(ctx: &WorkerContext, n: usize) -> Vec<JoinHandle<()>> {
+    (0..n)
+        .map(|k| {
+            let ctx = ctx.clone();
+            let name = format!("{}-worker-{k}", std::process::id());
+            tokio::spawn(async move { worker_loop(ctx, name).await })
+        })
+        .collect()
+}
+
+async fn worker_loop(ctx: WorkerContext, name: String) {
+    while !ctx.shutdown.is_cancelled() {
+        match ctx.store.claim(&name).await {
+            Ok(Some((job, input))) => {
+                let span = tracing::info_span!("job", id = %job.id, attempt = job.attempts);
+                run_job(&ctx, job, input).instrument(span).await;
+            }
+            Ok(None) => {
+                tokio::select! {
+                    _ = ctx.wake.notified() => {}
+                    _ = tokio::time::sleep(IDLE_POLL) => {}
+                    _ = ctx.shutdown.cancelled() => {}
+                }
+            }
+            Err(e) => {
+                warn!(worker = %name, error = %e, "cannot claim a job");
+                tokio::select! {
+                    _ = tokio::time::sleep(IDLE_POLL) => {}
+                    _ = ctx.shutdown.cancelled() => {}
+                }
+            }
+        }
+    }
+}
+
+fn job_error(kind: &str, message: impl ToString) -> JobError {
+    JobError { kind: kind.to_string(), message: message.to_string() }
+}
+
+/// The solver's result for the store: the adapted mesh and the report, encoded.
+type Encoded = (Vec<u8>, Vec<u8>);
+
+fn solve(spec: JobSpec, input: Vec<u8>, threads: usize, cancel: Arc<AtomicBool>, progress: watch::Sender<Option<IterationInfo>>) -> Result<Encoded, (JobError, bool)> {
+    let surface = spec.surface.build().map_err(|e| (job_error("invalid_input", e), false))?;
+    let mesh = json::decode(&input).map_err(|e| (job_error("invalid_input", e), false))?;
+    let parallelism = if threads <= 1 { Parallelism::Sequential } else { Parallelism::Threads(threads) };
+    let mut observer = |info: &IterationInfo| {
+        progress.send_replace(Some(*info));
+        if cancel.load(Ordering::SeqCst) { Control::Cancel } else { Control::Continue }
+    };
+    match solver::adapt(&mesh, surface.as_ref(), &spec.params, parallelism, &mut observer) {
+        Ok(adapted) => {
+            let result = json::encode(&adapted.mesh, surface.as_ref());
+            let report = serde_json::to_vec(&adapted.report).expect("serialisable");
+            Ok((result, report))
+        }
+        Err(SolveError::Cancelled { iteration }) => Err((job_error("cancelled", format!("cancelled at iteration {iteration}")), true)),
+        Err(e @ (SolveError::Param { .. } | SolveError::Mesh(_) | SolveError::Assembly(_) | SolveError::Linear(_))) => Err((job_error("invalid_input", e), false)),
+        Err(e) => Err((job_error("solver", e), false)),
+    }
+}
+
+async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
+    let started = Instant::now();
+    let id = job.id.clone();
+    let spec: JobSpec = match serde_json::from_value(job.spec.clone()) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = ctx.store.fail(&id, &job_error("internal", format!("unreadable job spec: {e}"))).await;
+            return;
+        }
+    };
+    info!(nodes = spec.mesh.nodes, cells = spec.mesh.cells, "job started");
+    let cancel = ctx.running.insert(&id);
+    let (tx, mut rx) = watch::channel(None);
+    let threads = ctx.threads_per_solve;
+    let flag = cancel.clone();
+    let mut solve = tokio::task::spawn_blocking(move || solve(spec, input, threads, flag, tx));
+    let mut tick = tokio::time::interval(PROGRESS_INTERVAL);
+    let mut user_cancel = false;
+    let mut shutting_down = false;
+    let outcome = loop {
+        tokio::select! {
+            res = &mut solve => break res,
+            _ = tick.tick() => {
+                if rx.has_changed().unwrap_or(false) {
+                    let info = *rx.borrow_and_update();
+                    if let Some(info) = info {
+                        match ctx.store.progress(&id, &info).await {
+                            Ok(true) => { user_cancel = true; cancel.store(true, Ordering::SeqCst); }
+                            Ok(false) => {}
+                            Err(e) => warn!(error = %e, "cannot record progress"),
+                        }
+                    }
+                }
+            }
+            _ = ctx.shutdown.cancelled(), if !shutting_down => {
+                shutting_down = true;
+                cancel.store(true, Ordering::SeqCst);
+            }
+        }
+    };
+    ctx.running.remove(&id);
+    // a cancel set by DELETE on this node, without the store's flag yet
+    let user_cancel = user_cancel || (cancel.load(Ordering::SeqCst) && !shutting_down);
+    let seconds = started.elapsed().as_secs_f64();
+    let status = match outcome {
+        Ok(Ok((result, report))) => match ctx.store.complete(&id, &result, &report).await {
+            Ok(true) => "succeeded",
+            Ok(false) => "superseded",
+            Err(e) => {
+                warn!(error = %e, "cannot store the result");
+                "store_error"
+            }
+        },
+        Ok(Err((_, true))) if shutting_down && !user_cancel => {
+            let _ = ctx.store.requeue(&id).await;
+            info!("job handed back to the queue for shutdown");
+            "requeued"
+        }
+        Ok(Err((_, true))) => {
+            let _ = ctx.store.finish_cancelled(&id).await;
+            "cancelled"
+        }
+        Ok(Err((err, false))) => {
+            let _ = ctx.store.fail(&id, &err).await;
+            "failed"
+        }
+        Err(join) => {
+            let _ = ctx.store.fail(&id, &job_error("internal", format!("the solver stopped unexpectedly: {join}"))).await;
+            "failed"
+        }
+    };
+    info!(status, seconds, "job ended");
+    ctx.observer.finished(status, seconds);
+}

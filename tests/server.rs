@@ -1,0 +1,353 @@
+//! The service end to end: the real server on port 0 with a temporary data
+//! folder, driven over HTTP.
+
+use std::time::{Duration, Instant};
+
+use beltrami::config::ServeConfig;
+use beltrami::http::launch_with_tcp_listener;
+use serde_json::{Value, json};
+use tokio::net::TcpListener;
+use tokio::sync::oneshot;
+
+struct Server {
+    base: String,
+    client: reqwest::Client,
+    stop: Option<oneshot::Sender<()>>,
+    handle: tokio::task::JoinHandle<Result<(), beltrami::http::ServeError>>,
+    _dir: tempfile::TempDir,
+}
+
+impl Server {
+    async fn start(tweak: impl FnOnce(&mut ServeConfig)) -> Server {
+        let dir = tempfile::tempdir().unwrap();
+        let mut config = ServeConfig::with_data(dir.path().join("data"));
+        config.workers = Some(1);
+        config.solver_threads = Some(1);
+        tweak(&mut config);
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (tx, rx) = oneshot::channel::<()>();
+        let handle = tokio::spawn(launch_with_tcp_listener(config, listener, async {
+            let _ = rx.await;
+        }));
+        let server = Server {
+            base: format!("http://{addr}"),
+            client: reqwest::Client::new(),
+            stop: Some(tx),
+            handle,
+            _dir: dir,
+        };
+        // ready once /readyz answers
+        let deadline = Instant::now() + Duration::from_secs(20);
+        loop {
+            if let Ok(r) = server.client.get(server.url("/readyz")).send().await
+                && r.status() == 200
+            {
+                break;
+            }
+            assert!(Instant::now() < deadline, "server did not become ready");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        server
+    }
+
+    fn url(&self, path: &str) -> String {
+        format!("{}{path}", self.base)
+    }
+
+    async fn post_json(&self, path: &str, body: &Value) -> reqwest::Response {
+        self.client.post(self.url(path)).json(body).send().await.unwrap()
+    }
+
+    async fn get_json(&self, path: &str) -> (u16, Value) {
+        let r = self.client.get(self.url(path)).send().await.unwrap();
+        let status = r.status().as_u16();
+        (status, r.json().await.unwrap_or(Value::Null))
+    }
+
+    /// Polls a job until `done(job)` or the timeout.
+    async fn wait_job(&self, id: &str, timeout: Duration, done: impl Fn(&Value) -> bool) -> Value {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let (code, job) = self.get_json(&format!("/v1/jobs/{id}")).await;
+            assert_eq!(code, 200, "{job}");
+            if done(&job) {
+                return job;
+            }
+            assert!(Instant::now() < deadline, "job {id} timed out: {job}");
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+
+    async fn finished(&self, id: &str) -> Value {
+        self.wait_job(id, Duration::from_secs(120), |j| {
+            matches!(j["status"].as_str(), Some("succeeded" | "failed" | "cancelled"))
+        })
+        .await
+    }
+
+    async fn submit(&self, body: &Value) -> String {
+        let r = self.post_json("/v1/jobs", body).await;
+        assert_eq!(r.status(), 202);
+        let loc = r.headers()["location"].to_str().unwrap().to_string();
+        let v: Value = r.json().await.unwrap();
+        assert_eq!(loc, format!("/v1/jobs/{}", v["id"].as_str().unwrap()));
+        assert_eq!(v["status"], "queued");
+        v["id"].as_str().unwrap().to_string()
+    }
+
+    async fn stop(mut self) {
+        let _ = self.stop.take().unwrap().send(());
+        tokio::time::timeout(Duration::from_secs(30), &mut self.handle)
+            .await
+            .expect("graceful shutdown in time")
+            .unwrap()
+            .unwrap();
+    }
+}
+
+fn corkscrew_job(grid: &str, iterations: usize, stop: &str) -> Value {
+    json!({
+        "mesh": {"generate": format!("structured:{grid}")},
+        "surface": {"kind": "builtin", "name": "corkscrew"},
+        "params": {"lambda2": 0.002, "boundary": "sliding", "max_iterations": iterations, "stop": stop}
+    })
+}
+
+async fn assert_problem(r: reqwest::Response, status: u16, needle: &str) -> Value {
+    assert_eq!(r.status().as_u16(), status);
+    assert_eq!(r.headers()["content-type"], "application/problem+json");
+    let body: Value = r.json().await.unwrap();
+    assert_eq!(body["status"], status);
+    let detail = body["detail"].as_str().unwrap_or_default().to_string();
+    assert!(detail.contains(needle), "problem detail {detail:?} does not name {needle:?}");
+    assert!(body["type"].as_str().unwrap().starts_with("urn:beltrami:problem:"));
+    body
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn json_job_end_to_end_with_every_result_format() {
+    let s = Server::start(|_| {}).await;
+    let id = s.submit(&corkscrew_job("21x11", 60, "iterations")).await;
+    let job = s.finished(&id).await;
+    assert_eq!(job["status"], "succeeded", "{job}");
+    assert_eq!(job["progress"]["iteration"], 60);
+    assert_eq!(job["mesh"]["nodes"], 231);
+
+    // the same adaptation run directly gives the same mesh
+    let r = s.client.get(s.url(&format!("/v1/jobs/{id}/result"))).send().await.unwrap();
+    assert_eq!(r.headers()["content-type"], "application/json");
+    let result = beltrami::formats::json::decode(&r.bytes().await.unwrap()).unwrap();
+    let surface = beltrami::solver::surface::Builtin::Corkscrew;
+    let mesh = beltrami::solver::generate::structured(&surface.domain(), 21, 11).unwrap();
+    let params = beltrami::solver::Params {
+        lambda2: 0.002,
+        max_iterations: 60,
+        stop: beltrami::solver::StopRule::Iterations,
+        ..Default::default()
+    };
+    let direct = beltrami::solver::adapt(
+        &mesh,
+        &surface,
+        &params,
+        beltrami::solver::Parallelism::Sequential,
+        &mut beltrami::solver::NoProgress,
+    )
+    .unwrap();
+    assert_eq!(result.cells, direct.mesh.cells);
+    for (a, b) in result.uv.iter().zip(&direct.mesh.uv) {
+        assert!((a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12);
+    }
+    let (code, report) = s.get_json(&format!("/v1/jobs/{id}/report")).await;
+    assert_eq!(code, 200);
+    let mean = report["final"]["mean_deviation_deg"].as_f64().unwrap();
+    assert!((mean - direct.report.final_quality.mean_deviation_deg).abs() < 1e-9);
+    assert_eq!(report["iterations"], 60);
+
+    // glb by Accept, gltf by ?format=, 406 for what we cannot give
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/jobs/{id}/result")))
+        .header("accept", "model/gltf-binary")
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "model/gltf-binary");
+    let glb = r.bytes().await.unwrap();
+    assert_eq!(&glb[..4], b"glTF");
+    let (code, gltf) = s.get_json(&format!("/v1/jobs/{id}/result?format=gltf")).await;
+    assert_eq!(code, 200);
+    assert_eq!(gltf["asset"]["version"], "2.0");
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/jobs/{id}/result")))
+        .header("accept", "text/html")
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 406, "application/json").await;
+
+    // the glb goes back in as a multipart upload (TEXCOORD_0 = (u, v)), quads intact
+    let spec = json!({"surface": {"kind": "builtin", "name": "corkscrew"}, "params": {"max_iterations": 5, "stop": "iterations"}});
+    let form = reqwest::multipart::Form::new()
+        .part("spec", reqwest::multipart::Part::text(spec.to_string()).mime_str("application/json").unwrap())
+        .part(
+            "mesh",
+            reqwest::multipart::Part::bytes(glb.to_vec()).file_name("adapted.glb").mime_str("model/gltf-binary").unwrap(),
+        );
+    let r = s.client.post(s.url("/v1/jobs")).multipart(form).send().await.unwrap();
+    assert_eq!(r.status(), 202, "{:?}", r.text().await);
+    let v: Value = r.json().await.unwrap();
+    let job2 = s.finished(v["id"].as_str().unwrap()).await;
+    assert_eq!(job2["status"], "succeeded", "{job2}");
+    assert_eq!(job2["mesh"]["source"], "glb");
+    assert_eq!(job2["mesh"]["cells"], 200);
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn cancel_running_then_delete() {
+    let s = Server::start(|_| {}).await;
+    let id = s.submit(&corkscrew_job("101x51", 10_000, "iterations")).await;
+    s.wait_job(&id, Duration::from_secs(60), |j| j["status"] == "running").await;
+    let r = s.client.delete(s.url(&format!("/v1/jobs/{id}"))).send().await.unwrap();
+    assert_eq!(r.status(), 202);
+    let job = s.finished(&id).await;
+    assert_eq!(job["status"], "cancelled", "{job}");
+    let r = s.client.get(s.url(&format!("/v1/jobs/{id}/result"))).send().await.unwrap();
+    assert_problem(r, 409, "cancelled").await;
+    let r = s.client.delete(s.url(&format!("/v1/jobs/{id}"))).send().await.unwrap();
+    assert_eq!(r.status(), 204);
+    let r = s.client.get(s.url(&format!("/v1/jobs/{id}"))).send().await.unwrap();
+    assert_problem(r, 404, &id).await;
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn full_queue_answers_503_with_retry_after() {
+    let s = Server::start(|c| c.queue_capacity = 1).await;
+    let running = s.submit(&corkscrew_job("101x51", 10_000, "iterations")).await;
+    s.wait_job(&running, Duration::from_secs(60), |j| j["status"] == "running").await;
+    let queued = s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
+    let r = s.post_json("/v1/jobs", &corkscrew_job("11x6", 5, "iterations")).await;
+    assert!(r.headers().contains_key("retry-after"));
+    assert_problem(r, 503, "queue is full").await;
+    // a queued job cancelled at once frees its place
+    let r = s.client.delete(s.url(&format!("/v1/jobs/{queued}"))).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    let (_, job) = s.get_json(&format!("/v1/jobs/{queued}")).await;
+    assert_eq!(job["status"], "cancelled");
+    s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
+    // result before the end
+    let r = s.client.get(s.url(&format!("/v1/jobs/{running}/result"))).send().await.unwrap();
+    assert_problem(r, 409, "running").await;
+    s.client.delete(s.url(&format!("/v1/jobs/{running}"))).send().await.unwrap();
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_inputs_get_problems_and_the_server_stays_healthy() {
+    let s = Server::start(|c| c.limits.max_body_bytes = 64 * 1024).await;
+    let post_raw = |ct: &'static str, body: Vec<u8>| {
+        let req = s.client.post(s.url("/v1/jobs")).header("content-type", ct).body(body);
+        async move { req.send().await.unwrap() }
+    };
+    assert_problem(post_raw("application/json", b"{\"mesh\": [".to_vec()).await, 400, "EOF").await;
+    assert_problem(post_raw("text/plain", b"hello".to_vec()).await, 415, "text/plain").await;
+    let unknown = json!({"mesh": {"generate": "structured:5x5"}, "surface": {"kind": "builtin", "name": "klein"}});
+    let p = assert_problem(s.post_json("/v1/jobs", &unknown).await, 422, "klein").await;
+    assert_eq!(p["field"], "surface");
+    let bad_index = json!({"mesh": {"uv": [[0, 0], [1, 0], [0, 1]], "cells": [[0, 1, 7]]}, "surface": {"kind": "builtin", "name": "plane"}});
+    let p = assert_problem(s.post_json("/v1/jobs", &bad_index).await, 422, "node 7").await;
+    assert_eq!(p["field"], "mesh");
+    let bad_expr = json!({"mesh": {"generate": "structured:5x5"}, "surface": {"kind": "explicit", "f": "sin(u", "domain": [0, 1, 0, 1]}});
+    assert_problem(s.post_json("/v1/jobs", &bad_expr).await, 422, "position").await;
+    let bad_param = json!({"mesh": {"generate": "structured:5x5"}, "surface": {"kind": "builtin", "name": "plane"}, "params": {"lambda2": -1}});
+    let p = assert_problem(s.post_json("/v1/jobs", &bad_param).await, 422, "lambda2").await;
+    assert_eq!(p["field"], "params.lambda2");
+    let unknown_param = json!({"mesh": {"generate": "structured:5x5"}, "surface": {"kind": "builtin", "name": "plane"}, "params": {"lamda2": 1}});
+    assert_problem(s.post_json("/v1/jobs", &unknown_param).await, 422, "lamda2").await;
+    let outside = json!({"mesh": {"uv": [[0, 0], [1, 0], [0, 1.5]], "cells": [[0, 1, 2]]}, "surface": {"kind": "builtin", "name": "plane"}});
+    assert_problem(s.post_json("/v1/jobs", &outside).await, 422, "outside").await;
+    // garbage .glb in a multipart upload
+    let spec = json!({"surface": {"kind": "builtin", "name": "plane"}});
+    let form = reqwest::multipart::Form::new()
+        .text("spec", spec.to_string())
+        .part("mesh", reqwest::multipart::Part::bytes(b"glTF\x02\x00\x00\x00garbage".to_vec()).file_name("x.glb"));
+    let r = s.client.post(s.url("/v1/jobs")).multipart(form).send().await.unwrap();
+    assert_problem(r, 422, "glb").await;
+    // over the body limit
+    let big = vec![b' '; 200 * 1024];
+    assert_problem(post_raw("application/json", big).await, 413, "limit").await;
+    // unknown job, unknown route, wrong method
+    let r = s.client.get(s.url("/v1/jobs/no-such-job")).send().await.unwrap();
+    assert_problem(r, 404, "no-such-job").await;
+    let r = s.client.get(s.url("/v2/nothing")).send().await.unwrap();
+    assert_problem(r, 404, "route").await;
+    let r = s.client.put(s.url("/v1/jobs")).send().await.unwrap();
+    assert_problem(r, 405, "method").await;
+    let (code, _) = s.get_json("/healthz").await;
+    assert_eq!(code, 200);
+    s.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn listing_events_quality_surfaces_and_metrics() {
+    let s = Server::start(|_| {}).await;
+    let mut ids = vec![];
+    for _ in 0..5 {
+        ids.push(s.submit(&corkscrew_job("11x6", 20, "iterations")).await);
+    }
+    // events of the last one: updates, then an end event with the finished job
+    let r = s.client.get(s.url(&format!("/v1/jobs/{}/events", ids[4]))).send().await.unwrap();
+    assert_eq!(r.headers()["content-type"], "text/event-stream");
+    let text = tokio::time::timeout(Duration::from_secs(60), r.text()).await.unwrap().unwrap();
+    assert!(text.contains("event: end"), "{text}");
+    assert!(text.contains("\"status\":\"succeeded\""), "{text}");
+    for id in &ids {
+        assert_eq!(s.finished(id).await["status"], "succeeded");
+    }
+    // newest first, two per page, no gaps
+    let (code, page1) = s.get_json("/v1/jobs?limit=2").await;
+    assert_eq!(code, 200);
+    let mut seen: Vec<String> = page1["jobs"].as_array().unwrap().iter().map(|j| j["id"].as_str().unwrap().to_string()).collect();
+    let mut next = page1["links"]["next"].as_str().map(String::from);
+    while let Some(link) = next {
+        let (_, page) = s.get_json(&link).await;
+        seen.extend(page["jobs"].as_array().unwrap().iter().map(|j| j["id"].as_str().unwrap().to_string()));
+        next = page["links"]["next"].as_str().map(String::from);
+    }
+    let mut want = ids.clone();
+    want.reverse();
+    assert_eq!(seen, want);
+    let (_, filtered) = s.get_json("/v1/jobs?status=failed").await;
+    assert!(filtered["jobs"].as_array().unwrap().is_empty());
+    let r = s.client.get(s.url("/v1/jobs?status=sleeping")).send().await.unwrap();
+    assert_problem(r, 422, "sleeping").await;
+
+    // synchronous quality
+    let mesh: Value = serde_json::from_slice(&beltrami::formats::json::encode(
+        &beltrami::solver::generate::structured(&beltrami::solver::surface::Builtin::Corkscrew.domain(), 21, 21).unwrap(),
+        &beltrami::solver::surface::Builtin::Corkscrew,
+    ))
+    .unwrap();
+    let r = s.post_json("/v1/quality", &json!({"mesh": mesh, "surface": {"kind": "builtin", "name": "corkscrew"}})).await;
+    assert_eq!(r.status(), 200);
+    let q: Value = r.json().await.unwrap();
+    assert!((q["mean_deviation_deg"].as_f64().unwrap() - 31.0).abs() < 0.05, "{q}");
+
+    let (code, cat) = s.get_json("/v1/surfaces").await;
+    assert_eq!(code, 200);
+    assert_eq!(cat["surfaces"].as_array().unwrap().len(), 8);
+
+    let text = s.client.get(s.url("/metrics")).send().await.unwrap().text().await.unwrap();
+    assert!(text.contains("beltrami_jobs{status=\"succeeded\"} 5"), "{text}");
+    assert!(text.contains("beltrami_http_request_duration_seconds"), "{text}");
+    // a request id is echoed, or made
+    let r = s.client.get(s.url("/healthz")).header("x-request-id", "abc-123").send().await.unwrap();
+    assert_eq!(r.headers()["x-request-id"], "abc-123");
+    let r = s.client.get(s.url("/healthz")).send().await.unwrap();
+    assert!(r.headers().contains_key("x-request-id"));
+    s.stop().await;
+}
