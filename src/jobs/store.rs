@@ -8,6 +8,9 @@
 //! Writes that finish a job only apply while it is `running`, so a late
 //! result can never overwrite a cancellation.
 
+use std::path::Path;
+use std::sync::Arc;
+
 use serde::{Deserialize, Serialize};
 
 use crate::solver::IterationInfo;
@@ -144,7 +147,7 @@ pub trait JobStore: Send + Sync + 'static {
     /// Adds a queued job, unless `queue_capacity` jobs are already queued.
     async fn enqueue(&self, job: NewJob, queue_capacity: usize) -> Result<JobRecord, StoreError>;
     async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError>;
-    /// Jobs newest first (by creation time, then id), optionally of one status.
+    /// Jobs newest first (in the order they were enqueued), optionally of one status.
     async fn list(&self, query: &ListQuery) -> Result<JobPage, StoreError>;
     async fn input(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError>;
     /// The adapted mesh (JSON mesh format) of a succeeded job.
@@ -154,7 +157,8 @@ pub trait JobStore: Send + Sync + 'static {
     /// Moves the oldest queued job to `running` (attempts + 1, started now)
     /// and returns it with its input; `None` when nothing is queued.
     async fn claim(&self, worker: &str) -> Result<Option<(JobRecord, Vec<u8>)>, StoreError>;
-    /// Records a running job's progress; returns true when a cancellation was requested.
+    /// Records a running job's progress; returns true when its worker should
+    /// stop: a cancellation was requested, or the job is no longer running.
     async fn progress(&self, id: &str, progress: &IterationInfo) -> Result<bool, StoreError>;
     /// running → succeeded with its result and report. False if it was not running.
     async fn complete(&self, id: &str, result: &[u8], report: &[u8]) -> Result<bool, StoreError>;
@@ -164,15 +168,77 @@ pub trait JobStore: Send + Sync + 'static {
     async fn cancel(&self, id: &str) -> Result<CancelOutcome, StoreError>;
     /// running → cancelled, when a worker stopped on a request. False if it was not running.
     async fn finish_cancelled(&self, id: &str) -> Result<bool, StoreError>;
-    /// running → queued: a worker hands a job back (shutdown). False if it was not running.
+    /// running → queued: a worker hands a job back (shutdown). A job whose
+    /// cancellation was requested goes to cancelled instead. False if it was not running.
     async fn requeue(&self, id: &str) -> Result<bool, StoreError>;
-    /// Every running job → queued; on start, after a crash. Returns how many.
+    /// Every running job → queued (or cancelled, as in [`JobStore::requeue`]);
+    /// on start, after a crash. Returns how many went back to the queue.
     async fn requeue_running(&self) -> Result<u64, StoreError>;
-    /// Deletes a finished job and its data. False if there is no such job;
-    /// an unfinished job is not deleted (cancel it first).
+    /// Deletes a finished job and its data. False if there is no finished job
+    /// with this id: an unfinished job is not deleted (cancel it first).
     async fn delete(&self, id: &str) -> Result<bool, StoreError>;
     /// How many jobs are in each status.
     async fn counts(&self) -> Result<Vec<(JobStatus, u64)>, StoreError>;
     /// Checks that the store answers.
     async fn ping(&self) -> Result<(), StoreError>;
+}
+
+/// Opens the store named by `url`:
+///
+/// - `sqlite://PATH` (or `sqlite:PATH`): the SQLite file at PATH, relative
+///   (`sqlite://data/jobs.db`) or absolute (`sqlite:///var/lib/beltrami/jobs.db`),
+///   created if missing; PATH is taken literally (no `?options`);
+/// - `sqlite::memory:` (or `sqlite://:memory:`): a store in memory, for trials;
+/// - `postgres://…` / `postgresql://…`: not built yet ([`StoreError::Unavailable`]).
+///
+/// Anything else is a [`StoreError::BadUrl`].
+pub async fn open(url: &str) -> Result<Arc<dyn JobStore>, StoreError> {
+    use super::sqlite::SqliteStore;
+
+    if url == "sqlite::memory:" || url == "sqlite://:memory:" {
+        return Ok(Arc::new(SqliteStore::open_in_memory().await?));
+    }
+    if let Some(path) = url
+        .strip_prefix("sqlite://")
+        .or_else(|| url.strip_prefix("sqlite:"))
+    {
+        if path.is_empty() {
+            return Err(StoreError::BadUrl(url.to_string()));
+        }
+        return Ok(Arc::new(SqliteStore::open(Path::new(path)).await?));
+    }
+    if url.starts_with("postgres://") || url.starts_with("postgresql://") {
+        return Err(StoreError::Unavailable(
+            "the PostgreSQL store is not available in this build yet".to_string(),
+        ));
+    }
+    Err(StoreError::BadUrl(url.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn open_picks_the_store_from_the_url() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("sub").join("jobs.db");
+        let store = open(&format!("sqlite://{}", path.display())).await.unwrap();
+        store.ping().await.unwrap();
+        assert!(path.is_file());
+
+        let store = open("sqlite::memory:").await.unwrap();
+        store.ping().await.unwrap();
+
+        match open("postgres://localhost/jobs").await {
+            Err(StoreError::Unavailable(m)) => assert!(m.contains("PostgreSQL"), "{m}"),
+            other => panic!("expected Unavailable, got {:?}", other.map(|_| ())),
+        }
+        for bad in ["mysql://localhost/jobs", "jobs.db", "sqlite://", ""] {
+            match open(bad).await {
+                Err(StoreError::BadUrl(u)) => assert_eq!(u, bad),
+                other => panic!("{bad}: expected BadUrl, got {:?}", other.map(|_| ())),
+            }
+        }
+    }
 }
