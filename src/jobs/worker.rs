@@ -179,6 +179,14 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
         }
     };
     ctx.running.remove(&id);
+    // the last iteration's progress, before the job leaves `running`
+    // (the sender is gone once the solve has returned; the value stays)
+    let last = *rx.borrow();
+    if let Some(info) = last
+        && let Err(e) = ctx.store.progress(&id, &info).await
+    {
+        warn!(error = %e, "cannot record progress");
+    }
     // a cancel set by DELETE on this node, without the store's flag yet
     let user_cancel = user_cancel || (cancel.load(Ordering::SeqCst) && !shutting_down);
     let seconds = started.elapsed().as_secs_f64();
