@@ -1,8 +1,10 @@
 //! Mesh file formats: decoding to and encoding from the solver's [`Mesh`],
-//! and nothing else (no numerics beyond evaluating the surface for output).
+//! and nothing else (no numerics beyond evaluating the surface for output and,
+//! for glTF read without texture coordinates, inverting it).
 //!
 //! [`Mesh`]: crate::solver::mesh::Mesh
 
+pub mod gltf;
 pub mod json;
 
 use crate::solver::mesh::MeshError;
@@ -18,6 +20,11 @@ pub enum FormatError {
     /// `xyz` is present but does not hold one position per node.
     #[error("mesh JSON: xyz has {xyz} entries but uv has {nodes} nodes (one [x, y, z] per node)")]
     XyzLength { xyz: usize, nodes: usize },
+    /// Not glTF, glTF this reader does not accept (external buffers, other
+    /// primitive modes), or glTF whose data is out of bounds, non-finite or too
+    /// large; the message names the mesh, primitive, accessor or vertex.
+    #[error("glTF: {0}")]
+    Gltf(String),
     /// Well-formed, but not a mesh (bad cell arity, node index out of range).
     #[error("invalid mesh: {0}")]
     Mesh(#[from] MeshError),
