@@ -754,27 +754,40 @@ impl<'a> UvReader<'a> {
                 let projector = self
                     .projector
                     .get_or_insert_with(|| Projector::new(surface));
-                let mut out = Vec::with_capacity(positions.len());
+                // each position not seen before, at its first vertex, projected in parallel
+                let mut first = HashMap::new();
                 for (k, x) in positions.iter().enumerate() {
                     let key = position_key(x);
-                    if let Some(uv) = self.projected.get(&key) {
-                        out.push(*uv);
-                        continue;
+                    if !self.projected.contains_key(&key) {
+                        first.entry(key).or_insert(k);
                     }
-                    let p = [x[0] as f64, x[1] as f64, x[2] as f64];
-                    let (uv, distance) = projector.project(p);
+                }
+                let mut todo: Vec<usize> = first.into_values().collect();
+                todo.sort_unstable();
+                let found: Vec<([f64; 2], f64)> = todo
+                    .par_iter()
+                    .map(|&k| {
+                        let p = positions[k].map(|c| c as f64);
+                        let (uv, distance) = projector.project(p);
+                        (projector.snap(uv, p, distance), distance)
+                    })
+                    .collect();
+                for (&k, &(uv, distance)) in todo.iter().zip(&found) {
                     // a NaN distance (the surface is not finite there) is rejected too
                     if distance.is_nan() || distance > tolerance {
+                        let x = positions[k];
                         return Err(err(format!(
                             "{at} vertex {k} at ({}, {}, {}) is {distance:e} from the surface, \
                              farther than the tolerance {tolerance:e}",
                             x[0], x[1], x[2]
                         )));
                     }
-                    let uv = projector.snap(uv, p, distance);
-                    self.projected.insert(key, uv);
-                    out.push(uv);
+                    self.projected.insert(position_key(&positions[k]), uv);
                 }
+                let out = positions
+                    .iter()
+                    .map(|x| self.projected[&position_key(x)])
+                    .collect();
                 Ok(out)
             }
         }
