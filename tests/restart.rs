@@ -16,7 +16,17 @@ struct Service {
 /// JSON log line "beltrami is serving".
 fn start(data: &std::path::Path) -> Service {
     let mut child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
-        .args(["serve", "--addr", "127.0.0.1:0", "--workers", "1", "--solver-threads", "1", "--log-format", "json"])
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--workers",
+            "1",
+            "--solver-threads",
+            "1",
+            "--log-format",
+            "json",
+        ])
         .arg("--data")
         .arg(data)
         .stdin(Stdio::null())
@@ -39,12 +49,20 @@ fn start(data: &std::path::Path) -> Service {
             }
         }
     });
-    let addr = rx.recv_timeout(Duration::from_secs(60)).expect("the service announces its address");
-    Service { child, base: format!("http://{addr}") }
+    let addr = rx
+        .recv_timeout(Duration::from_secs(60))
+        .expect("the service announces its address");
+    Service {
+        child,
+        base: format!("http://{addr}"),
+    }
 }
 
 fn client() -> reqwest::blocking::Client {
-    reqwest::blocking::Client::builder().timeout(Duration::from_secs(10)).build().unwrap()
+    reqwest::blocking::Client::builder()
+        .timeout(Duration::from_secs(10))
+        .build()
+        .unwrap()
 }
 
 fn submit(s: &Service, grid: &str, iterations: usize) -> String {
@@ -53,13 +71,25 @@ fn submit(s: &Service, grid: &str, iterations: usize) -> String {
         "surface": {"kind": "builtin", "name": "corkscrew"},
         "params": {"lambda2": 0.002, "max_iterations": iterations, "stop": "iterations"}
     });
-    let r = client().post(format!("{}/v1/jobs", s.base)).json(&body).send().unwrap();
+    let r = client()
+        .post(format!("{}/v1/jobs", s.base))
+        .json(&body)
+        .send()
+        .unwrap();
     assert_eq!(r.status(), 202);
-    r.json::<Value>().unwrap()["id"].as_str().unwrap().to_string()
+    r.json::<Value>().unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string()
 }
 
 fn job(s: &Service, id: &str) -> Value {
-    client().get(format!("{}/v1/jobs/{id}", s.base)).send().unwrap().json().unwrap()
+    client()
+        .get(format!("{}/v1/jobs/{id}", s.base))
+        .send()
+        .unwrap()
+        .json()
+        .unwrap()
 }
 
 fn wait(s: &Service, id: &str, timeout: Duration, done: impl Fn(&Value) -> bool) -> Value {
@@ -90,13 +120,24 @@ fn kill_9_loses_no_accepted_job() {
     let mut b = start(&data);
     // the job that was running is queued again and runs first; cancel it once
     // it has restarted so the test does not wait for 10 000 iterations
-    let j = wait(&b, &long, Duration::from_secs(60), |j| j["status"] == "running");
+    let j = wait(&b, &long, Duration::from_secs(60), |j| {
+        j["status"] == "running"
+    });
     assert_eq!(j["attempts"], 2, "{j}");
-    let r = client().delete(format!("{}/v1/jobs/{long}", b.base)).send().unwrap();
+    let r = client()
+        .delete(format!("{}/v1/jobs/{long}", b.base))
+        .send()
+        .unwrap();
     assert_eq!(r.status(), 202);
-    assert_eq!(wait(&b, &long, Duration::from_secs(60), |j| j["status"] == "cancelled")["status"], "cancelled");
+    assert_eq!(
+        wait(&b, &long, Duration::from_secs(60), |j| j["status"]
+            == "cancelled")["status"],
+        "cancelled"
+    );
     for id in &waiting {
-        let j = wait(&b, id, Duration::from_secs(120), |j| j["status"] == "succeeded");
+        let j = wait(&b, id, Duration::from_secs(120), |j| {
+            j["status"] == "succeeded"
+        });
         assert_eq!(j["attempts"], 1);
     }
     b.child.kill().unwrap();
@@ -109,11 +150,15 @@ fn kill_9_then_restart_finishes_the_running_job() {
     let data = dir.path().join("data");
     let mut a = start(&data);
     let id = submit(&a, "41x21", 400);
-    wait(&a, &id, Duration::from_secs(60), |j| j["status"] == "running");
+    wait(&a, &id, Duration::from_secs(60), |j| {
+        j["status"] == "running"
+    });
     a.child.kill().unwrap();
     a.child.wait().unwrap();
     let mut b = start(&data);
-    let j = wait(&b, &id, Duration::from_secs(300), |j| j["status"] == "succeeded");
+    let j = wait(&b, &id, Duration::from_secs(300), |j| {
+        j["status"] == "succeeded"
+    });
     assert_eq!(j["progress"]["iteration"], 400);
     assert!(j["attempts"].as_u64().unwrap() >= 1);
     b.child.kill().unwrap();
@@ -126,18 +171,29 @@ fn sigterm_hands_the_running_job_back_and_exits() {
     let data = dir.path().join("data");
     let mut a = start(&data);
     let id = submit(&a, "41x21", 10_000);
-    wait(&a, &id, Duration::from_secs(60), |j| j["status"] == "running");
+    wait(&a, &id, Duration::from_secs(60), |j| {
+        j["status"] == "running"
+    });
     // an open event stream must not hold the shutdown up
-    let events = reqwest::blocking::Client::new().get(format!("{}/v1/jobs/{id}/events", a.base)).send().unwrap();
+    let events = reqwest::blocking::Client::new()
+        .get(format!("{}/v1/jobs/{id}/events", a.base))
+        .send()
+        .unwrap();
     assert_eq!(events.status(), 200);
-    let term = Command::new("kill").args(["-TERM", &a.child.id().to_string()]).status().unwrap();
+    let term = Command::new("kill")
+        .args(["-TERM", &a.child.id().to_string()])
+        .status()
+        .unwrap();
     assert!(term.success());
     let t0 = Instant::now();
     let status = loop {
         if let Some(s) = a.child.try_wait().unwrap() {
             break s;
         }
-        assert!(t0.elapsed() < Duration::from_secs(30), "no exit after SIGTERM");
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "no exit after SIGTERM"
+        );
         std::thread::sleep(Duration::from_millis(50));
     };
     assert!(status.success(), "{status:?}");
@@ -145,7 +201,10 @@ fn sigterm_hands_the_running_job_back_and_exits() {
     let mut b = start(&data);
     let j = job(&b, &id);
     assert!(j["status"] == "queued" || j["status"] == "running", "{j}");
-    let r = client().delete(format!("{}/v1/jobs/{id}", b.base)).send().unwrap();
+    let r = client()
+        .delete(format!("{}/v1/jobs/{id}", b.base))
+        .send()
+        .unwrap();
     assert!(r.status() == 200 || r.status() == 202);
     b.child.kill().unwrap();
     b.child.wait().unwrap();

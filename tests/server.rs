@@ -56,7 +56,12 @@ impl Server {
     }
 
     async fn post_json(&self, path: &str, body: &Value) -> reqwest::Response {
-        self.client.post(self.url(path)).json(body).send().await.unwrap()
+        self.client
+            .post(self.url(path))
+            .json(body)
+            .send()
+            .await
+            .unwrap()
     }
 
     async fn get_json(&self, path: &str) -> (u16, Value) {
@@ -81,7 +86,10 @@ impl Server {
 
     async fn finished(&self, id: &str) -> Value {
         self.wait_job(id, Duration::from_secs(120), |j| {
-            matches!(j["status"].as_str(), Some("succeeded" | "failed" | "cancelled"))
+            matches!(
+                j["status"].as_str(),
+                Some("succeeded" | "failed" | "cancelled")
+            )
         })
         .await
     }
@@ -120,8 +128,16 @@ async fn assert_problem(r: reqwest::Response, status: u16, needle: &str) -> Valu
     let body: Value = r.json().await.unwrap();
     assert_eq!(body["status"], status);
     let detail = body["detail"].as_str().unwrap_or_default().to_string();
-    assert!(detail.contains(needle), "problem detail {detail:?} does not name {needle:?}");
-    assert!(body["type"].as_str().unwrap().starts_with("urn:beltrami:problem:"));
+    assert!(
+        detail.contains(needle),
+        "problem detail {detail:?} does not name {needle:?}"
+    );
+    assert!(
+        body["type"]
+            .as_str()
+            .unwrap()
+            .starts_with("urn:beltrami:problem:")
+    );
     body
 }
 
@@ -135,7 +151,12 @@ async fn json_job_end_to_end_with_every_result_format() {
     assert_eq!(job["mesh"]["nodes"], 231);
 
     // the same adaptation run directly gives the same mesh
-    let r = s.client.get(s.url(&format!("/v1/jobs/{id}/result"))).send().await.unwrap();
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/jobs/{id}/result")))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.headers()["content-type"], "application/json");
     let result = beltrami::formats::json::decode(&r.bytes().await.unwrap()).unwrap();
     let surface = beltrami::solver::surface::Builtin::Corkscrew;
@@ -176,7 +197,9 @@ async fn json_job_end_to_end_with_every_result_format() {
     assert_eq!(r.headers()["content-type"], "model/gltf-binary");
     let glb = r.bytes().await.unwrap();
     assert_eq!(&glb[..4], b"glTF");
-    let (code, gltf) = s.get_json(&format!("/v1/jobs/{id}/result?format=gltf")).await;
+    let (code, gltf) = s
+        .get_json(&format!("/v1/jobs/{id}/result?format=gltf"))
+        .await;
     assert_eq!(code, 200);
     assert_eq!(gltf["asset"]["version"], "2.0");
     let r = s
@@ -191,12 +214,26 @@ async fn json_job_end_to_end_with_every_result_format() {
     // the glb goes back in as a multipart upload (TEXCOORD_0 = (u, v)), quads intact
     let spec = json!({"surface": {"kind": "builtin", "name": "corkscrew"}, "params": {"max_iterations": 5, "stop": "iterations"}});
     let form = reqwest::multipart::Form::new()
-        .part("spec", reqwest::multipart::Part::text(spec.to_string()).mime_str("application/json").unwrap())
+        .part(
+            "spec",
+            reqwest::multipart::Part::text(spec.to_string())
+                .mime_str("application/json")
+                .unwrap(),
+        )
         .part(
             "mesh",
-            reqwest::multipart::Part::bytes(glb.to_vec()).file_name("adapted.glb").mime_str("model/gltf-binary").unwrap(),
+            reqwest::multipart::Part::bytes(glb.to_vec())
+                .file_name("adapted.glb")
+                .mime_str("model/gltf-binary")
+                .unwrap(),
         );
-    let r = s.client.post(s.url("/v1/jobs")).multipart(form).send().await.unwrap();
+    let r = s
+        .client
+        .post(s.url("/v1/jobs"))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 202, "{:?}", r.text().await);
     let v: Value = r.json().await.unwrap();
     let job2 = s.finished(v["id"].as_str().unwrap()).await;
@@ -209,17 +246,40 @@ async fn json_job_end_to_end_with_every_result_format() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn cancel_running_then_delete() {
     let s = Server::start(|_| {}).await;
-    let id = s.submit(&corkscrew_job("101x51", 10_000, "iterations")).await;
-    s.wait_job(&id, Duration::from_secs(60), |j| j["status"] == "running").await;
-    let r = s.client.delete(s.url(&format!("/v1/jobs/{id}"))).send().await.unwrap();
+    let id = s
+        .submit(&corkscrew_job("101x51", 10_000, "iterations"))
+        .await;
+    s.wait_job(&id, Duration::from_secs(60), |j| j["status"] == "running")
+        .await;
+    let r = s
+        .client
+        .delete(s.url(&format!("/v1/jobs/{id}")))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 202);
     let job = s.finished(&id).await;
     assert_eq!(job["status"], "cancelled", "{job}");
-    let r = s.client.get(s.url(&format!("/v1/jobs/{id}/result"))).send().await.unwrap();
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/jobs/{id}/result")))
+        .send()
+        .await
+        .unwrap();
     assert_problem(r, 409, "cancelled").await;
-    let r = s.client.delete(s.url(&format!("/v1/jobs/{id}"))).send().await.unwrap();
+    let r = s
+        .client
+        .delete(s.url(&format!("/v1/jobs/{id}")))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 204);
-    let r = s.client.get(s.url(&format!("/v1/jobs/{id}"))).send().await.unwrap();
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/jobs/{id}")))
+        .send()
+        .await
+        .unwrap();
     assert_problem(r, 404, &id).await;
     s.stop().await;
 }
@@ -227,22 +287,43 @@ async fn cancel_running_then_delete() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn full_queue_answers_503_with_retry_after() {
     let s = Server::start(|c| c.queue_capacity = 1).await;
-    let running = s.submit(&corkscrew_job("101x51", 10_000, "iterations")).await;
-    s.wait_job(&running, Duration::from_secs(60), |j| j["status"] == "running").await;
+    let running = s
+        .submit(&corkscrew_job("101x51", 10_000, "iterations"))
+        .await;
+    s.wait_job(&running, Duration::from_secs(60), |j| {
+        j["status"] == "running"
+    })
+    .await;
     let queued = s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
-    let r = s.post_json("/v1/jobs", &corkscrew_job("11x6", 5, "iterations")).await;
+    let r = s
+        .post_json("/v1/jobs", &corkscrew_job("11x6", 5, "iterations"))
+        .await;
     assert!(r.headers().contains_key("retry-after"));
     assert_problem(r, 503, "queue is full").await;
     // a queued job cancelled at once frees its place
-    let r = s.client.delete(s.url(&format!("/v1/jobs/{queued}"))).send().await.unwrap();
+    let r = s
+        .client
+        .delete(s.url(&format!("/v1/jobs/{queued}")))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.status(), 200);
     let (_, job) = s.get_json(&format!("/v1/jobs/{queued}")).await;
     assert_eq!(job["status"], "cancelled");
     s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
     // result before the end
-    let r = s.client.get(s.url(&format!("/v1/jobs/{running}/result"))).send().await.unwrap();
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/jobs/{running}/result")))
+        .send()
+        .await
+        .unwrap();
     assert_problem(r, 409, "running").await;
-    s.client.delete(s.url(&format!("/v1/jobs/{running}"))).send().await.unwrap();
+    s.client
+        .delete(s.url(&format!("/v1/jobs/{running}")))
+        .send()
+        .await
+        .unwrap();
     s.stop().await;
 }
 
@@ -250,11 +331,25 @@ async fn full_queue_answers_503_with_retry_after() {
 async fn bad_inputs_get_problems_and_the_server_stays_healthy() {
     let s = Server::start(|c| c.limits.max_body_bytes = 64 * 1024).await;
     let post_raw = |ct: &'static str, body: Vec<u8>| {
-        let req = s.client.post(s.url("/v1/jobs")).header("content-type", ct).body(body);
+        let req = s
+            .client
+            .post(s.url("/v1/jobs"))
+            .header("content-type", ct)
+            .body(body);
         async move { req.send().await.unwrap() }
     };
-    assert_problem(post_raw("application/json", b"{\"mesh\": [".to_vec()).await, 400, "EOF").await;
-    assert_problem(post_raw("text/plain", b"hello".to_vec()).await, 415, "text/plain").await;
+    assert_problem(
+        post_raw("application/json", b"{\"mesh\": [".to_vec()).await,
+        400,
+        "EOF",
+    )
+    .await;
+    assert_problem(
+        post_raw("text/plain", b"hello".to_vec()).await,
+        415,
+        "text/plain",
+    )
+    .await;
     let unknown = json!({"mesh": {"generate": "structured:5x5"}, "surface": {"kind": "builtin", "name": "klein"}});
     let p = assert_problem(s.post_json("/v1/jobs", &unknown).await, 422, "klein").await;
     assert_eq!(p["field"], "surface");
@@ -274,14 +369,29 @@ async fn bad_inputs_get_problems_and_the_server_stays_healthy() {
     let spec = json!({"surface": {"kind": "builtin", "name": "plane"}});
     let form = reqwest::multipart::Form::new()
         .text("spec", spec.to_string())
-        .part("mesh", reqwest::multipart::Part::bytes(b"glTF\x02\x00\x00\x00garbage".to_vec()).file_name("x.glb"));
-    let r = s.client.post(s.url("/v1/jobs")).multipart(form).send().await.unwrap();
+        .part(
+            "mesh",
+            reqwest::multipart::Part::bytes(b"glTF\x02\x00\x00\x00garbage".to_vec())
+                .file_name("x.glb"),
+        );
+    let r = s
+        .client
+        .post(s.url("/v1/jobs"))
+        .multipart(form)
+        .send()
+        .await
+        .unwrap();
     assert_problem(r, 422, "glb").await;
     // over the body limit
     let big = vec![b' '; 200 * 1024];
     assert_problem(post_raw("application/json", big).await, 413, "limit").await;
     // unknown job, unknown route, wrong method
-    let r = s.client.get(s.url("/v1/jobs/no-such-job")).send().await.unwrap();
+    let r = s
+        .client
+        .get(s.url("/v1/jobs/no-such-job"))
+        .send()
+        .await
+        .unwrap();
     assert_problem(r, 404, "no-such-job").await;
     let r = s.client.get(s.url("/v2/nothing")).send().await.unwrap();
     assert_problem(r, 404, "route").await;
@@ -300,9 +410,17 @@ async fn listing_events_quality_surfaces_and_metrics() {
         ids.push(s.submit(&corkscrew_job("11x6", 20, "iterations")).await);
     }
     // events of the last one: updates, then an end event with the finished job
-    let r = s.client.get(s.url(&format!("/v1/jobs/{}/events", ids[4]))).send().await.unwrap();
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/jobs/{}/events", ids[4])))
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.headers()["content-type"], "text/event-stream");
-    let text = tokio::time::timeout(Duration::from_secs(60), r.text()).await.unwrap().unwrap();
+    let text = tokio::time::timeout(Duration::from_secs(60), r.text())
+        .await
+        .unwrap()
+        .unwrap();
     assert!(text.contains("event: end"), "{text}");
     assert!(text.contains("\"status\":\"succeeded\""), "{text}");
     for id in &ids {
@@ -311,11 +429,22 @@ async fn listing_events_quality_surfaces_and_metrics() {
     // newest first, two per page, no gaps
     let (code, page1) = s.get_json("/v1/jobs?limit=2").await;
     assert_eq!(code, 200);
-    let mut seen: Vec<String> = page1["jobs"].as_array().unwrap().iter().map(|j| j["id"].as_str().unwrap().to_string()).collect();
+    let mut seen: Vec<String> = page1["jobs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|j| j["id"].as_str().unwrap().to_string())
+        .collect();
     let mut next = page1["links"]["next"].as_str().map(String::from);
     while let Some(link) = next {
         let (_, page) = s.get_json(&link).await;
-        seen.extend(page["jobs"].as_array().unwrap().iter().map(|j| j["id"].as_str().unwrap().to_string()));
+        seen.extend(
+            page["jobs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|j| j["id"].as_str().unwrap().to_string()),
+        );
         next = page["links"]["next"].as_str().map(String::from);
     }
     let mut want = ids.clone();
@@ -323,29 +452,67 @@ async fn listing_events_quality_surfaces_and_metrics() {
     assert_eq!(seen, want);
     let (_, filtered) = s.get_json("/v1/jobs?status=failed").await;
     assert!(filtered["jobs"].as_array().unwrap().is_empty());
-    let r = s.client.get(s.url("/v1/jobs?status=sleeping")).send().await.unwrap();
+    let r = s
+        .client
+        .get(s.url("/v1/jobs?status=sleeping"))
+        .send()
+        .await
+        .unwrap();
     assert_problem(r, 422, "sleeping").await;
 
     // synchronous quality
     let mesh: Value = serde_json::from_slice(&beltrami::formats::json::encode(
-        &beltrami::solver::generate::structured(&beltrami::solver::surface::Builtin::Corkscrew.domain(), 21, 21).unwrap(),
+        &beltrami::solver::generate::structured(
+            &beltrami::solver::surface::Builtin::Corkscrew.domain(),
+            21,
+            21,
+        )
+        .unwrap(),
         &beltrami::solver::surface::Builtin::Corkscrew,
     ))
     .unwrap();
-    let r = s.post_json("/v1/quality", &json!({"mesh": mesh, "surface": {"kind": "builtin", "name": "corkscrew"}})).await;
+    let r = s
+        .post_json(
+            "/v1/quality",
+            &json!({"mesh": mesh, "surface": {"kind": "builtin", "name": "corkscrew"}}),
+        )
+        .await;
     assert_eq!(r.status(), 200);
     let q: Value = r.json().await.unwrap();
-    assert!((q["mean_deviation_deg"].as_f64().unwrap() - 31.0).abs() < 0.05, "{q}");
+    assert!(
+        (q["mean_deviation_deg"].as_f64().unwrap() - 31.0).abs() < 0.05,
+        "{q}"
+    );
 
     let (code, cat) = s.get_json("/v1/surfaces").await;
     assert_eq!(code, 200);
     assert_eq!(cat["surfaces"].as_array().unwrap().len(), 8);
 
-    let text = s.client.get(s.url("/metrics")).send().await.unwrap().text().await.unwrap();
-    assert!(text.contains("beltrami_jobs{status=\"succeeded\"} 5"), "{text}");
-    assert!(text.contains("beltrami_http_request_duration_seconds"), "{text}");
+    let text = s
+        .client
+        .get(s.url("/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        text.contains("beltrami_jobs{status=\"succeeded\"} 5"),
+        "{text}"
+    );
+    assert!(
+        text.contains("beltrami_http_request_duration_seconds"),
+        "{text}"
+    );
     // a request id is echoed, or made
-    let r = s.client.get(s.url("/healthz")).header("x-request-id", "abc-123").send().await.unwrap();
+    let r = s
+        .client
+        .get(s.url("/healthz"))
+        .header("x-request-id", "abc-123")
+        .send()
+        .await
+        .unwrap();
     assert_eq!(r.headers()["x-request-id"], "abc-123");
     let r = s.client.get(s.url("/healthz")).send().await.unwrap();
     assert!(r.headers().contains_key("x-request-id"));

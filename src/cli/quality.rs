@@ -9,6 +9,9 @@ pub fn run_quality(args: &QualityArgs) -> Result<(), CliError> {
     let mut mesh = load_mesh(&args.mesh)?;
     let report = QualityReport::of(&mut mesh, surface.as_ref(), args.cells)
         .map_err(|e| CliError::input(format!("mesh '{}': {e}", args.mesh.display())))?;
-    println!("{}", serde_json::to_string_pretty(&report).expect("serialisable"));
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&report).expect("serialisable")
+    );
     Ok(())
 }

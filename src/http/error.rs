@@ -53,7 +53,12 @@ impl ApiError {
     }
 
     pub fn bad_json(detail: impl ToString) -> Self {
-        Self::new(StatusCode::BAD_REQUEST, "invalid-json", "Malformed JSON", detail)
+        Self::new(
+            StatusCode::BAD_REQUEST,
+            "invalid-json",
+            "Malformed JSON",
+            detail,
+        )
     }
 
     pub fn bad_request(slug: &str, detail: impl ToString) -> Self {
@@ -61,11 +66,22 @@ impl ApiError {
     }
 
     pub fn invalid(slug: &str, field: &str, detail: impl ToString) -> Self {
-        Self::new(StatusCode::UNPROCESSABLE_ENTITY, slug, "Invalid input", detail).field(field)
+        Self::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            slug,
+            "Invalid input",
+            detail,
+        )
+        .field(field)
     }
 
     pub fn too_large(detail: impl ToString) -> Self {
-        Self::new(StatusCode::PAYLOAD_TOO_LARGE, "too-large", "Request too large", detail)
+        Self::new(
+            StatusCode::PAYLOAD_TOO_LARGE,
+            "too-large",
+            "Request too large",
+            detail,
+        )
     }
 
     pub fn unsupported_media_type(detail: impl ToString) -> Self {
@@ -78,7 +94,12 @@ impl ApiError {
     }
 
     pub fn not_acceptable(detail: impl ToString) -> Self {
-        Self::new(StatusCode::NOT_ACCEPTABLE, "not-acceptable", "Not acceptable", detail)
+        Self::new(
+            StatusCode::NOT_ACCEPTABLE,
+            "not-acceptable",
+            "Not acceptable",
+            detail,
+        )
     }
 
     pub fn not_found(detail: impl ToString) -> Self {
@@ -103,17 +124,25 @@ impl ApiError {
     }
 
     pub fn internal(detail: impl ToString) -> Self {
-        Self::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", "Internal error", detail)
+        Self::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            "Internal error",
+            detail,
+        )
     }
 }
 
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> Self {
         match e {
-            StoreError::QueueFull { .. } => {
-                ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "queue-full", "Queue full", e)
-                    .retry_after(5)
-            }
+            StoreError::QueueFull { .. } => ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "queue-full",
+                "Queue full",
+                e,
+            )
+            .retry_after(5),
             StoreError::Unavailable(_) => ApiError::new(
                 StatusCode::SERVICE_UNAVAILABLE,
                 "store-unavailable",
@@ -135,7 +164,10 @@ impl IntoResponse for ApiError {
         let body = serde_json::to_vec(&*self.0).expect("serialisable");
         let mut res = (status, body).into_response();
         let h = res.headers_mut();
-        h.insert(header::CONTENT_TYPE, HeaderValue::from_static("application/problem+json"));
+        h.insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/problem+json"),
+        );
         if let Some(s) = self.0.retry_after {
             h.insert(header::RETRY_AFTER, HeaderValue::from(s));
         }

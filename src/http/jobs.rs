@@ -5,14 +5,14 @@ use std::convert::Infallible;
 use std::time::Duration;
 
 use axum::Json;
+use axum::Router;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
-use axum::extract::{FromRequest, Multipart, Path, Query, Request, State};
+use axum::extract::{FromRequest, FromRequestParts, Multipart, Path, Query, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
-use axum::Router;
 use futures_util::stream::{self, Stream};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -88,6 +88,23 @@ impl JobView {
     }
 }
 
+/// The `{id}` of a job route; a malformed one is a 400 problem.
+pub struct JobId(pub String);
+
+impl<S: Send + Sync> FromRequestParts<S> for JobId {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &S,
+    ) -> Result<Self, Self::Rejection> {
+        Path::<String>::from_request_parts(parts, state)
+            .await
+            .map(|Path(id)| JobId(id))
+            .map_err(|e| ApiError::bad_request("invalid-path", e.body_text()))
+    }
+}
+
 fn content_type(headers: &HeaderMap) -> String {
     headers
         .get(header::CONTENT_TYPE)
@@ -140,9 +157,10 @@ async fn submit(State(state): State<AppState>, req: Request) -> ApiResult<Respon
         }
     };
     let spec = serde_json::to_value(&sub.spec).expect("serialisable");
-    let input = tokio::task::spawn_blocking(move || json_mesh::encode(&sub.mesh, sub.surface.as_ref()))
-        .await
-        .map_err(ApiError::internal)?;
+    let input =
+        tokio::task::spawn_blocking(move || json_mesh::encode(&sub.mesh, sub.surface.as_ref()))
+            .await
+            .map_err(ApiError::internal)?;
     let job = state
         .store
         .enqueue(NewJob { spec, input }, state.config.queue_capacity)
@@ -151,7 +169,11 @@ async fn submit(State(state): State<AppState>, req: Request) -> ApiResult<Respon
     tracing::info!(id = %job.id, "job queued");
     let view = JobView::of(&job);
     let location = HeaderValue::from_str(&format!("/v1/jobs/{}", job.id)).expect("ascii id");
-    let mut res = (StatusCode::ACCEPTED, Json(json!({"id": view.id, "status": view.status, "links": view.links}))).into_response();
+    let mut res = (
+        StatusCode::ACCEPTED,
+        Json(json!({"id": view.id, "status": view.status, "links": view.links})),
+    )
+        .into_response();
     res.headers_mut().insert(header::LOCATION, location);
     Ok(res)
 }
@@ -185,9 +207,20 @@ async fn list(
     };
     let limit = q.limit.unwrap_or(50);
     if limit == 0 || limit > MAX_PAGE {
-        return Err(ApiError::invalid("invalid-query", "limit", format!("limit must be between 1 and {MAX_PAGE}")));
+        return Err(ApiError::invalid(
+            "invalid-query",
+            "limit",
+            format!("limit must be between 1 and {MAX_PAGE}"),
+        ));
     }
-    let page = state.store.list(&ListQuery { status, limit, after: q.cursor }).await?;
+    let page = state
+        .store
+        .list(&ListQuery {
+            status,
+            limit,
+            after: q.cursor,
+        })
+        .await?;
     let next = page.next.as_ref().map(|c| {
         let mut link = format!("/v1/jobs?limit={limit}&cursor={c}");
         if let Some(s) = status {
@@ -203,19 +236,25 @@ async fn list(
 }
 
 async fn find(state: &AppState, id: &str) -> ApiResult<JobRecord> {
-    state.store.get(id).await?.ok_or_else(|| ApiError::job_not_found(id))
+    state
+        .store
+        .get(id)
+        .await?
+        .ok_or_else(|| ApiError::job_not_found(id))
 }
 
 /// `GET /v1/jobs/{id}`.
-async fn status(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Json<JobView>> {
+async fn status(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Json<JobView>> {
     Ok(Json(JobView::of(&find(&state, &id).await?)))
 }
 
 /// `DELETE /v1/jobs/{id}`: cancels a queued or running job; deletes a finished one.
-async fn cancel_or_delete(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+async fn cancel_or_delete(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Response> {
     match state.store.cancel(&id).await? {
         CancelOutcome::NotFound => Err(ApiError::job_not_found(&id)),
-        CancelOutcome::Cancelled(job) => Ok((StatusCode::OK, Json(JobView::of(&job))).into_response()),
+        CancelOutcome::Cancelled(job) => {
+            Ok((StatusCode::OK, Json(JobView::of(&job))).into_response())
+        }
         CancelOutcome::Requested(job) => {
             state.running.cancel(&id);
             Ok((StatusCode::ACCEPTED, Json(JobView::of(&job))).into_response())
@@ -234,7 +273,10 @@ fn not_finished(job: &JobRecord) -> ApiError {
     match job.status {
         JobStatus::Queued | JobStatus::Running => ApiError::conflict(
             "not-finished",
-            format!("job {} is {}; its result is there once it has succeeded", job.id, job.status),
+            format!(
+                "job {} is {}; its result is there once it has succeeded",
+                job.id, job.status
+            ),
         ),
         _ => ApiError::conflict(
             "no-result",
@@ -277,13 +319,19 @@ impl ResultFormat {
 
     /// The first acceptable type of an `Accept` header (no header or `*/*`: JSON).
     fn negotiate(accept: Option<&str>) -> Option<Self> {
-        let Some(accept) = accept else { return Some(ResultFormat::Json) };
+        let Some(accept) = accept else {
+            return Some(ResultFormat::Json);
+        };
         let mut best: Option<(f32, Self)> = None;
         for item in accept.split(',') {
             let mut parts = item.split(';');
             let ty = parts.next().unwrap_or("").trim().to_ascii_lowercase();
             let q = parts
-                .filter_map(|p| p.trim().strip_prefix("q=").and_then(|v| v.parse::<f32>().ok()))
+                .filter_map(|p| {
+                    p.trim()
+                        .strip_prefix("q=")
+                        .and_then(|v| v.parse::<f32>().ok())
+                })
                 .next()
                 .unwrap_or(1.0);
             let f = match ty.as_str() {
@@ -303,7 +351,7 @@ impl ResultFormat {
 /// `GET /v1/jobs/{id}/result`.
 async fn result(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    JobId(id): JobId,
     query: Result<Query<ResultParams>, axum::extract::rejection::QueryRejection>,
     headers: HeaderMap,
 ) -> ApiResult<Response> {
@@ -321,15 +369,21 @@ async fn result(
     if job.status != JobStatus::Succeeded {
         return Err(not_finished(&job));
     }
-    let bytes = state.store.result(&id).await?.ok_or_else(|| not_finished(&job))?;
+    let bytes = state
+        .store
+        .result(&id)
+        .await?
+        .ok_or_else(|| not_finished(&job))?;
     let body = match format {
         ResultFormat::Json => bytes,
         ResultFormat::Glb | ResultFormat::Gltf => {
-            let spec: JobSpec = serde_json::from_value(job.spec.clone()).map_err(ApiError::internal)?;
+            let spec: JobSpec =
+                serde_json::from_value(job.spec.clone()).map_err(ApiError::internal)?;
             tokio::task::spawn_blocking(move || -> ApiResult<Vec<u8>> {
                 let surface = spec.surface.build().map_err(ApiError::internal)?;
                 let mut mesh = json_mesh::decode(&bytes).map_err(ApiError::internal)?;
-                let q = quality::QualityReport::of(&mut mesh, surface.as_ref(), true).map_err(ApiError::internal)?;
+                let q = quality::QualityReport::of(&mut mesh, surface.as_ref(), true)
+                    .map_err(ApiError::internal)?;
                 let per_cell = q.per_cell.unwrap_or_default();
                 Ok(match format {
                     ResultFormat::Glb => gltf::encode_glb(&mesh, surface.as_ref(), Some(&per_cell)),
@@ -341,20 +395,31 @@ async fn result(
         }
     };
     let mut res = body.into_response();
-    res.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static(format.media_type()));
-    res.headers_mut().insert(header::VARY, HeaderValue::from_static("accept"));
+    res.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static(format.media_type()),
+    );
+    res.headers_mut()
+        .insert(header::VARY, HeaderValue::from_static("accept"));
     Ok(res)
 }
 
 /// `GET /v1/jobs/{id}/report`.
-async fn report(State(state): State<AppState>, Path(id): Path<String>) -> ApiResult<Response> {
+async fn report(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Response> {
     let job = find(&state, &id).await?;
     if job.status != JobStatus::Succeeded {
         return Err(not_finished(&job));
     }
-    let bytes = state.store.report(&id).await?.ok_or_else(|| not_finished(&job))?;
+    let bytes = state
+        .store
+        .report(&id)
+        .await?
+        .ok_or_else(|| not_finished(&job))?;
     let mut res = bytes.into_response();
-    res.headers_mut().insert(header::CONTENT_TYPE, HeaderValue::from_static("application/json"));
+    res.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
     Ok(res)
 }
 
@@ -367,7 +432,7 @@ pub const EVENT_POLL: Duration = Duration::from_millis(200);
 /// It also closes when the server shuts down.
 async fn events(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    JobId(id): JobId,
 ) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
     let first = find(&state, &id).await?;
     struct S {
@@ -377,7 +442,13 @@ async fn events(
         pending: Option<JobRecord>,
         done: bool,
     }
-    let init = S { state, id, last: None, pending: Some(first), done: false };
+    let init = S {
+        state,
+        id,
+        last: None,
+        pending: Some(first),
+        done: false,
+    };
     let stream = stream::unfold(init, |mut s| async move {
         if s.done {
             return None;
@@ -424,12 +495,18 @@ mod tests {
     #[test]
     fn accept_negotiation() {
         assert_eq!(ResultFormat::negotiate(None), Some(ResultFormat::Json));
-        assert_eq!(ResultFormat::negotiate(Some("model/gltf-binary")), Some(ResultFormat::Glb));
+        assert_eq!(
+            ResultFormat::negotiate(Some("model/gltf-binary")),
+            Some(ResultFormat::Glb)
+        );
         assert_eq!(
             ResultFormat::negotiate(Some("model/gltf+json;q=0.5, model/gltf-binary;q=0.9")),
             Some(ResultFormat::Glb)
         );
-        assert_eq!(ResultFormat::negotiate(Some("*/*")), Some(ResultFormat::Json));
+        assert_eq!(
+            ResultFormat::negotiate(Some("*/*")),
+            Some(ResultFormat::Json)
+        );
         assert_eq!(ResultFormat::negotiate(Some("text/html")), None);
     }
 }

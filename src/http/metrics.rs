@@ -54,11 +54,34 @@ impl Default for Metrics {
         });
         let http_requests = Family::<RouteLabels, Counter>::default();
         registry.register("jobs", "Jobs in the store by status", jobs.clone());
-        registry.register("queue_depth", "Jobs waiting in the queue", queue_depth.clone());
-        registry.register("job_duration_seconds", "Time a worker spent on a job, by outcome", job_seconds.clone());
-        registry.register("http_request_duration_seconds", "HTTP request durations by route", http_seconds.clone());
-        registry.register("http_requests", "HTTP requests by route and status", http_requests.clone());
-        Metrics { registry: Mutex::new(registry), jobs, queue_depth, job_seconds, http_seconds, http_requests }
+        registry.register(
+            "queue_depth",
+            "Jobs waiting in the queue",
+            queue_depth.clone(),
+        );
+        registry.register(
+            "job_duration_seconds",
+            "Time a worker spent on a job, by outcome",
+            job_seconds.clone(),
+        );
+        registry.register(
+            "http_request_duration_seconds",
+            "HTTP request durations by route",
+            http_seconds.clone(),
+        );
+        registry.register(
+            "http_requests",
+            "HTTP requests by route and status",
+            http_requests.clone(),
+        );
+        Metrics {
+            registry: Mutex::new(registry),
+            jobs,
+            queue_depth,
+            job_seconds,
+            http_seconds,
+            http_requests,
+        }
     }
 }
 
@@ -66,7 +89,11 @@ impl Metrics {
     /// The exposition text, with job counts read from the store just now.
     pub fn render(&self, counts: &[(JobStatus, u64)]) -> String {
         for (status, n) in counts {
-            self.jobs.get_or_create(&StatusLabels { status: status.as_str().into() }).set(*n as i64);
+            self.jobs
+                .get_or_create(&StatusLabels {
+                    status: status.as_str().into(),
+                })
+                .set(*n as i64);
             if *status == JobStatus::Queued {
                 self.queue_depth.set(*n as i64);
             }
@@ -77,7 +104,11 @@ impl Metrics {
     }
 
     fn observe_http(&self, method: &str, route: &str, status: u16, seconds: f64) {
-        let labels = RouteLabels { method: method.into(), route: route.into(), status };
+        let labels = RouteLabels {
+            method: method.into(),
+            route: route.into(),
+            status,
+        };
         self.http_seconds.get_or_create(&labels).observe(seconds);
         self.http_requests.get_or_create(&labels).inc();
     }
@@ -85,7 +116,11 @@ impl Metrics {
 
 impl JobObserver for Metrics {
     fn finished(&self, status: &'static str, seconds: f64) {
-        self.job_seconds.get_or_create(&StatusLabels { status: status.into() }).observe(seconds);
+        self.job_seconds
+            .get_or_create(&StatusLabels {
+                status: status.into(),
+            })
+            .observe(seconds);
     }
 }
 
@@ -99,6 +134,11 @@ pub async fn track(State(state): State<AppState>, req: Request, next: Next) -> R
     let method = req.method().to_string();
     let start = Instant::now();
     let res = next.run(req).await;
-    state.metrics.observe_http(&method, &route, res.status().as_u16(), start.elapsed().as_secs_f64());
+    state.metrics.observe_http(
+        &method,
+        &route,
+        res.status().as_u16(),
+        start.elapsed().as_secs_f64(),
+    );
     res
 }

@@ -19,7 +19,9 @@ use axum::http::{HeaderName, Request};
 use tokio::net::TcpListener;
 use tokio::sync::Notify;
 use tokio_util::sync::CancellationToken;
-use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, RequestId, SetRequestIdLayer};
+use tower_http::request_id::{
+    MakeRequestUuid, PropagateRequestIdLayer, RequestId, SetRequestIdLayer,
+};
 use tower_http::trace::TraceLayer;
 use tracing::info;
 
@@ -92,7 +94,10 @@ pub enum ServeError {
     #[error("{0}")]
     Store(#[from] StoreError),
     #[error("cannot create the data folder '{path}': {source}")]
-    DataFolder { path: String, source: std::io::Error },
+    DataFolder {
+        path: String,
+        source: std::io::Error,
+    },
     #[error("server: {0}")]
     Io(#[from] std::io::Error),
 }
@@ -115,7 +120,10 @@ pub async fn launch_with_tcp_listener(
     let store = store::open(&config.store_url()).await?;
     let requeued = store.requeue_running().await?;
     if requeued > 0 {
-        info!(requeued, "jobs that were running when the service stopped are queued again");
+        info!(
+            requeued,
+            "jobs that were running when the service stopped are queued again"
+        );
     }
     let token = CancellationToken::new();
     let metrics = Arc::new(Metrics::default());

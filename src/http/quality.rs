@@ -30,7 +30,13 @@ async fn quality(
         .get(axum::http::header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("");
-    if ct.split(';').next().unwrap_or("").trim() != "application/json" {
+    if !ct
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .eq_ignore_ascii_case("application/json")
+    {
         return Err(ApiError::unsupported_media_type(format!(
             "Content-Type '{ct}' is not accepted: send application/json"
         )));

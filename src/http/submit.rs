@@ -6,7 +6,8 @@
 //! "surface": {…}, "params": {…}}`. Multipart body: a `spec` part (the same
 //! JSON without `mesh`, plus an optional `uv_source`) and a `mesh` file part:
 //! `.glb`, `.gltf` with embedded buffers, or a JSON mesh, recognised by the
-//! part's content type, its file name, or its first bytes.
+//! part's glTF content type, then the `glTF` magic bytes, then the file
+//! name, then an `asset` member; anything else is read as a JSON mesh.
 
 use axum::extract::Multipart;
 use serde::Deserialize;
@@ -71,11 +72,27 @@ fn json_error(e: serde_json::Error, field: &str) -> ApiError {
     }
 }
 
-fn read_request(bytes: &[u8]) -> ApiResult<RawRequest<'_>> {
-    serde_json::from_slice(bytes).map_err(|e| {
+/// `raw` must be a JSON object (serde's derived structs would also take an
+/// array of the field values).
+fn object<'a>(raw: &'a RawValue, field: &str) -> ApiResult<&'a RawValue> {
+    if raw.get().trim_start().starts_with('{') {
+        Ok(raw)
+    } else {
+        Err(ApiError::invalid(
+            &format!("invalid-{}", field.split('.').next().unwrap_or(field)),
+            field,
+            format!("{field} must be a JSON object"),
+        ))
+    }
+}
+
+fn read_request<'a>(bytes: &'a [u8], field: &str) -> ApiResult<RawRequest<'a>> {
+    let top: &RawValue = serde_json::from_slice(bytes).map_err(ApiError::bad_json)?;
+    object(top, field)?;
+    serde_json::from_str(top.get()).map_err(|e| {
         use serde_json::error::Category;
         match e.classify() {
-            Category::Data => ApiError::invalid("invalid-request", "body", e),
+            Category::Data => ApiError::invalid("invalid-request", field, format!("{field}: {e}")),
             _ => ApiError::bad_json(e),
         }
     })
@@ -85,8 +102,8 @@ fn surface_of(raw: Option<&RawValue>) -> ApiResult<(SurfaceSpec, Box<dyn Surface
     let raw = raw.ok_or_else(|| {
         ApiError::invalid("invalid-surface", "surface", "the request has no `surface`")
     })?;
-    let spec: SurfaceSpec =
-        serde_json::from_str(raw.get()).map_err(|e| json_error(e, "surface"))?;
+    let spec: SurfaceSpec = serde_json::from_str(object(raw, "surface")?.get())
+        .map_err(|e| json_error(e, "surface"))?;
     let surface = spec
         .build()
         .map_err(|e| ApiError::invalid("invalid-surface", "surface", format!("surface: {e}")))?;
@@ -95,7 +112,8 @@ fn surface_of(raw: Option<&RawValue>) -> ApiResult<(SurfaceSpec, Box<dyn Surface
 
 fn params_of(raw: Option<&RawValue>, limits: &Limits) -> ApiResult<Params> {
     let params: Params = match raw {
-        Some(raw) => serde_json::from_str(raw.get()).map_err(|e| json_error(e, "params"))?,
+        Some(raw) => serde_json::from_str(object(raw, "params")?.get())
+            .map_err(|e| json_error(e, "params"))?,
         None => Params::default(),
     };
     if let Err(SolveError::Param { field, message }) = params.validate() {
@@ -123,14 +141,20 @@ fn check_size(nodes: usize, cells: usize, limits: &Limits) -> ApiResult<()> {
         return Err(ApiError::invalid(
             "limit-exceeded",
             "mesh",
-            format!("the mesh has {nodes} nodes, the limit is {}", limits.max_nodes),
+            format!(
+                "the mesh has {nodes} nodes, the limit is {}",
+                limits.max_nodes
+            ),
         ));
     }
     if cells > limits.max_cells {
         return Err(ApiError::invalid(
             "limit-exceeded",
             "mesh",
-            format!("the mesh has {cells} cells, the limit is {}", limits.max_cells),
+            format!(
+                "the mesh has {cells} cells, the limit is {}",
+                limits.max_cells
+            ),
         ));
     }
     Ok(())
@@ -151,8 +175,14 @@ fn validated(mut mesh: Mesh, surface: &dyn Surface, limits: &Limits) -> ApiResul
 }
 
 /// The mesh of a JSON request: a JSON mesh or a generator spec.
-fn mesh_of(raw: Option<&RawValue>, surface: &dyn Surface, limits: &Limits) -> ApiResult<(Mesh, String)> {
-    let raw = raw.ok_or_else(|| ApiError::invalid("invalid-mesh", "mesh", "the request has no `mesh`"))?;
+fn mesh_of(
+    raw: Option<&RawValue>,
+    surface: &dyn Surface,
+    limits: &Limits,
+) -> ApiResult<(Mesh, String)> {
+    let raw =
+        raw.ok_or_else(|| ApiError::invalid("invalid-mesh", "mesh", "the request has no `mesh`"))?;
+    let raw = object(raw, "mesh")?;
     if let Ok(g) = serde_json::from_str::<Generate>(raw.get()) {
         let spec = GenerateSpec::parse(&g.generate)
             .map_err(|e| ApiError::invalid("invalid-mesh", "mesh.generate", e))?;
@@ -167,13 +197,22 @@ fn mesh_of(raw: Option<&RawValue>, surface: &dyn Surface, limits: &Limits) -> Ap
     Ok((validated(mesh, surface, limits)?, "json".into()))
 }
 
-fn submission(surface: (SurfaceSpec, Box<dyn Surface>), params: Params, mesh: Mesh, source: String) -> Submission {
+fn submission(
+    surface: (SurfaceSpec, Box<dyn Surface>),
+    params: Params,
+    mesh: Mesh,
+    source: String,
+) -> Submission {
     let (spec, surface) = surface;
     Submission {
         spec: JobSpec {
             surface: spec,
             params,
-            mesh: MeshInfo { nodes: mesh.uv.len(), cells: mesh.cells.len(), source },
+            mesh: MeshInfo {
+                nodes: mesh.uv.len(),
+                cells: mesh.cells.len(),
+                source,
+            },
         },
         surface,
         mesh,
@@ -182,7 +221,14 @@ fn submission(surface: (SurfaceSpec, Box<dyn Surface>), params: Params, mesh: Me
 
 /// A JSON job submission.
 pub fn from_json(bytes: &[u8], limits: &Limits) -> ApiResult<Submission> {
-    let raw = read_request(bytes)?;
+    let raw = read_request(bytes, "body")?;
+    if raw.uv_source.is_some() {
+        return Err(ApiError::invalid(
+            "invalid-request",
+            "uv_source",
+            "uv_source applies to glTF uploads (multipart `spec` part); a JSON mesh carries its (u, v)",
+        ));
+    }
     let surface = surface_of(raw.surface)?;
     let params = params_of(raw.params, limits)?;
     let (mesh, source) = mesh_of(raw.mesh, surface.1.as_ref(), limits)?;
@@ -191,9 +237,17 @@ pub fn from_json(bytes: &[u8], limits: &Limits) -> ApiResult<Submission> {
 
 /// A JSON quality request: `{"mesh": …, "surface": …}`.
 pub fn quality_request(bytes: &[u8], limits: &Limits) -> ApiResult<(Box<dyn Surface>, Mesh)> {
-    let raw = read_request(bytes)?;
-    if raw.params.is_some() {
-        return Err(ApiError::invalid("invalid-request", "params", "a quality request takes no `params`"));
+    let raw = read_request(bytes, "body")?;
+    if raw.params.is_some() || raw.uv_source.is_some() {
+        return Err(ApiError::invalid(
+            "invalid-request",
+            if raw.params.is_some() {
+                "params"
+            } else {
+                "uv_source"
+            },
+            "a quality request takes only `mesh` and `surface`",
+        ));
     }
     let (_, surface) = surface_of(raw.surface)?;
     let (mesh, _) = mesh_of(raw.mesh, surface.as_ref(), limits)?;
@@ -220,7 +274,12 @@ impl MeshFormat {
 
 /// Recognises a mesh file by content type, then file name, then first bytes.
 pub fn sniff(content_type: Option<&str>, file_name: Option<&str>, bytes: &[u8]) -> MeshFormat {
-    let ct = content_type.unwrap_or("").split(';').next().unwrap_or("").trim();
+    let ct = content_type
+        .unwrap_or("")
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim();
     match ct {
         "model/gltf-binary" => return MeshFormat::Glb,
         "model/gltf+json" => return MeshFormat::Gltf,
@@ -275,14 +334,26 @@ pub async fn from_multipart(mut multipart: Multipart, limits: &Limits) -> ApiRes
                     format!("unknown part '{other}' (expected `spec` and `mesh`)"),
                 ));
             }
-            None => return Err(ApiError::bad_request("invalid-multipart", "a part has no name")),
+            None => {
+                return Err(ApiError::bad_request(
+                    "invalid-multipart",
+                    "a part has no name",
+                ));
+            }
         }
     }
-    let spec_bytes = spec_bytes.ok_or_else(|| ApiError::invalid("invalid-request", "spec", "the `spec` part is missing"))?;
-    let (ct, name, bytes) = mesh_part.ok_or_else(|| ApiError::invalid("invalid-mesh", "mesh", "the `mesh` part is missing"))?;
-    let raw = read_request(&spec_bytes)?;
+    let spec_bytes = spec_bytes.ok_or_else(|| {
+        ApiError::invalid("invalid-request", "spec", "the `spec` part is missing")
+    })?;
+    let (ct, name, bytes) = mesh_part
+        .ok_or_else(|| ApiError::invalid("invalid-mesh", "mesh", "the `mesh` part is missing"))?;
+    let raw = read_request(&spec_bytes, "spec")?;
     if raw.mesh.is_some() {
-        return Err(ApiError::invalid("invalid-request", "spec.mesh", "with multipart, the mesh goes in the `mesh` part, not in `spec`"));
+        return Err(ApiError::invalid(
+            "invalid-request",
+            "spec.mesh",
+            "with multipart, the mesh goes in the `mesh` part, not in `spec`",
+        ));
     }
     let surface = surface_of(raw.surface)?;
     let params = params_of(raw.params, limits)?;
@@ -298,11 +369,21 @@ pub async fn from_multipart(mut multipart: Multipart, limits: &Limits) -> ApiRes
             let source = match uv_source {
                 UvSourceSpec::Texcoord => UvSource::Texcoord,
                 UvSourceSpec::PositionXy => UvSource::PositionXy,
-                UvSourceSpec::Project => UvSource::Project { tolerance: PROJECT_TOLERANCE },
+                UvSourceSpec::Project => UvSource::Project {
+                    tolerance: PROJECT_TOLERANCE,
+                },
             };
-            let glimits = GltfLimits { max_vertices: limits.max_nodes.saturating_mul(8), max_triangles: limits.max_cells.saturating_mul(2) };
-            gltf::decode(&bytes, source, surface.1.as_ref(), &glimits)
-                .map_err(|e| ApiError::invalid("invalid-mesh", "mesh", format!("mesh ({}): {e}", format.name())))?
+            let glimits = GltfLimits {
+                max_vertices: limits.max_nodes.saturating_mul(8),
+                max_triangles: limits.max_cells.saturating_mul(2),
+            };
+            gltf::decode(&bytes, source, surface.1.as_ref(), &glimits).map_err(|e| {
+                ApiError::invalid(
+                    "invalid-mesh",
+                    "mesh",
+                    format!("mesh ({}): {e}", format.name()),
+                )
+            })?
         }
     };
     let mesh = validated(mesh, surface.1.as_ref(), limits)?;

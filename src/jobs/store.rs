@@ -67,7 +67,8 @@ impl std::fmt::Display for JobStatus {
 /// Why a job failed.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JobError {
-    /// A stable word: `invalid_input`, `solver`, `timeout`, `internal`.
+    /// A stable word: `invalid_input` (the job's input cannot be solved),
+    /// `solver` (the solver broke an invariant), `internal`.
     pub kind: String,
     pub message: String,
 }

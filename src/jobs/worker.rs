@@ -50,7 +50,10 @@ impl Running {
 
     fn insert(&self, id: &str) -> Arc<AtomicBool> {
         let flag = Arc::new(AtomicBool::new(false));
-        self.0.lock().expect("lock").insert(id.to_string(), flag.clone());
+        self.0
+            .lock()
+            .expect("lock")
+            .insert(id.to_string(), flag.clone());
         flag
     }
 
@@ -112,28 +115,68 @@ async fn worker_loop(ctx: WorkerContext, name: String) {
 }
 
 fn job_error(kind: &str, message: impl ToString) -> JobError {
-    JobError { kind: kind.to_string(), message: message.to_string() }
+    JobError {
+        kind: kind.to_string(),
+        message: message.to_string(),
+    }
 }
 
 /// The solver's result for the store: the adapted mesh and the report, encoded.
 type Encoded = (Vec<u8>, Vec<u8>);
 
-fn solve(spec: JobSpec, input: Vec<u8>, threads: usize, cancel: Arc<AtomicBool>, progress: watch::Sender<Option<IterationInfo>>) -> Result<Encoded, (JobError, bool)> {
-    let surface = spec.surface.build().map_err(|e| (job_error("invalid_input", e), false))?;
+fn solve(
+    spec: JobSpec,
+    input: Vec<u8>,
+    threads: usize,
+    cancel: Arc<AtomicBool>,
+    progress: watch::Sender<Option<IterationInfo>>,
+) -> Result<Encoded, (JobError, bool)> {
+    let surface = spec
+        .surface
+        .build()
+        .map_err(|e| (job_error("invalid_input", e), false))?;
     let mesh = json::decode(&input).map_err(|e| (job_error("invalid_input", e), false))?;
-    let parallelism = if threads <= 1 { Parallelism::Sequential } else { Parallelism::Threads(threads) };
-    let mut observer = |info: &IterationInfo| {
-        progress.send_replace(Some(*info));
-        if cancel.load(Ordering::SeqCst) { Control::Cancel } else { Control::Continue }
+    let parallelism = if threads <= 1 {
+        Parallelism::Sequential
+    } else {
+        Parallelism::Threads(threads)
     };
-    match solver::adapt(&mesh, surface.as_ref(), &spec.params, parallelism, &mut observer) {
+    let mut observer = |info: &IterationInfo| {
+        // JSON has no NaN: an iterate whose quality is not finite is not reported
+        if info.displacement.is_finite()
+            && info.mean_deviation_deg.is_finite()
+            && info.best_mean_deviation_deg.is_finite()
+        {
+            progress.send_replace(Some(*info));
+        }
+        if cancel.load(Ordering::SeqCst) {
+            Control::Cancel
+        } else {
+            Control::Continue
+        }
+    };
+    match solver::adapt(
+        &mesh,
+        surface.as_ref(),
+        &spec.params,
+        parallelism,
+        &mut observer,
+    ) {
         Ok(adapted) => {
             let result = json::encode(&adapted.mesh, surface.as_ref());
             let report = serde_json::to_vec(&adapted.report).expect("serialisable");
             Ok((result, report))
         }
-        Err(SolveError::Cancelled { iteration }) => Err((job_error("cancelled", format!("cancelled at iteration {iteration}")), true)),
-        Err(e @ (SolveError::Param { .. } | SolveError::Mesh(_) | SolveError::Assembly(_) | SolveError::Linear(_))) => Err((job_error("invalid_input", e), false)),
+        Err(SolveError::Cancelled { iteration }) => Err((
+            job_error("cancelled", format!("cancelled at iteration {iteration}")),
+            true,
+        )),
+        Err(
+            e @ (SolveError::Param { .. }
+            | SolveError::Mesh(_)
+            | SolveError::Assembly(_)
+            | SolveError::Linear(_)),
+        ) => Err((job_error("invalid_input", e), false)),
         Err(e) => Err((job_error("solver", e), false)),
     }
 }
@@ -144,11 +187,21 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
     let spec: JobSpec = match serde_json::from_value(job.spec.clone()) {
         Ok(s) => s,
         Err(e) => {
-            let _ = ctx.store.fail(&id, &job_error("internal", format!("unreadable job spec: {e}"))).await;
+            let _ = ctx
+                .store
+                .fail(
+                    &id,
+                    &job_error("internal", format!("unreadable job spec: {e}")),
+                )
+                .await;
             return;
         }
     };
-    info!(nodes = spec.mesh.nodes, cells = spec.mesh.cells, "job started");
+    info!(
+        nodes = spec.mesh.nodes,
+        cells = spec.mesh.cells,
+        "job started"
+    );
     let cancel = ctx.running.insert(&id);
     let (tx, mut rx) = watch::channel(None);
     let threads = ctx.threads_per_solve;
@@ -213,7 +266,16 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
             "failed"
         }
         Err(join) => {
-            let _ = ctx.store.fail(&id, &job_error("internal", format!("the solver stopped unexpectedly: {join}"))).await;
+            let _ = ctx
+                .store
+                .fail(
+                    &id,
+                    &job_error(
+                        "internal",
+                        format!("the solver stopped unexpectedly: {join}"),
+                    ),
+                )
+                .await;
             "failed"
         }
     };
