@@ -102,11 +102,16 @@ paths:
               parameters:
                 id: $response.body#/id
               description: The job's status and progress.
-            CancelOrDeleteJob:
-              operationId: cancelOrDeleteJob
+            CancelJob:
+              operationId: cancelJob
               parameters:
                 id: $response.body#/id
-              description: Cancel the job, or delete it once it has finished.
+              description: Cancel the job; it stays, as `cancelled`.
+            DeleteJob:
+              operationId: deleteJob
+              parameters:
+                id: $response.body#/id
+              description: Delete the job and its data (a running job is stopped).
             GetJobResult:
               operationId: getJobResult
               parameters:
@@ -193,6 +198,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Job'
+        '400':
+          $ref: '#/components/responses/BadRequestPath'
         '404':
           $ref: '#/components/responses/NotFound'
         '500':
@@ -200,16 +207,39 @@ paths:
         '503':
           $ref: '#/components/responses/ServiceUnavailableStore'
     delete:
-      operationId: cancelOrDeleteJob
+      operationId: deleteJob
       tags: [jobs]
-      summary: Cancel a job, or delete a finished one
+      summary: Delete a job and its data
+      description: |
+        The job is gone with its input, result and report, whatever its
+        status: a queued job never runs, a running job is cancelled (its
+        solve stops within one iteration and writes nothing). To cancel a job
+        and keep it, use `POST /v1/jobs/{id}/cancel`.
+      responses:
+        '204':
+          description: The job is deleted.
+        '400':
+          $ref: '#/components/responses/BadRequestPath'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '500':
+          $ref: '#/components/responses/InternalError'
+        '503':
+          $ref: '#/components/responses/ServiceUnavailableStore'
+
+  /v1/jobs/{id}/cancel:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    post:
+      operationId: cancelJob
+      tags: [jobs]
+      summary: Cancel a job and keep it
       description: |
         - A queued job is cancelled at once: 200 with the job, now `cancelled`.
         - A running job is asked to stop: 202 with the job, still `running`,
           `cancel_requested: true`; its worker stops within one iteration and
           the job becomes `cancelled`.
-        - A finished job (`succeeded`, `failed` or `cancelled`) is deleted
-          with its input, result and report: 204.
+        - A finished job cannot be cancelled: 409 (`already-finished`).
       responses:
         '200':
           description: The job was queued and is now cancelled.
@@ -223,10 +253,25 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Job'
-        '204':
-          description: The job had finished and is deleted.
+        '400':
+          $ref: '#/components/responses/BadRequestPath'
         '404':
           $ref: '#/components/responses/NotFound'
+        '409':
+          description: The job has already finished (`already-finished`).
+          content:
+            application/problem+json:
+              schema:
+                allOf:
+                  - $ref: '#/components/schemas/Problem'
+                  - properties:
+                      type:
+                        enum:
+                          - urn:beltrami:problem:already-finished
+                      title:
+                        enum: [Conflict]
+                      status:
+                        const: 409
         '500':
           $ref: '#/components/responses/InternalError'
         '503':
@@ -282,6 +327,8 @@ paths:
             model/gltf+json:
               schema:
                 $ref: '#/components/schemas/Gltf'
+        '400':
+          $ref: '#/components/responses/BadRequestPath'
         '404':
           $ref: '#/components/responses/NotFound'
         '406':
@@ -309,6 +356,8 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Report'
+        '400':
+          $ref: '#/components/responses/BadRequestPath'
         '404':
           $ref: '#/components/responses/NotFound'
         '409':
@@ -361,6 +410,8 @@ paths:
               schema:
                 type: string
                 description: '`event: update|end` and `data: <Job as JSON>` lines, events separated by a blank line.'
+        '400':
+          $ref: '#/components/responses/BadRequestPath'
         '404':
           $ref: '#/components/responses/NotFound'
         '500':
@@ -541,6 +592,21 @@ components:
                     const: 400
                 not:
                   required: [field]
+    BadRequestPath:
+      description: A job id that is not valid text after percent-decoding (`invalid-path`).
+      content:
+        application/problem+json:
+          schema:
+            allOf:
+              - $ref: '#/components/schemas/Problem'
+              - properties:
+                  type:
+                    enum:
+                      - urn:beltrami:problem:invalid-path
+                  title:
+                    enum: [Bad request]
+                  status:
+                    const: 400
     BadRequestJson:
       description: Malformed JSON (`invalid-json`) or an unreadable body (`invalid-body`).
       content:
@@ -1198,12 +1264,15 @@ components:
 
     Links:
       type: object
-      required: [self, result, report, events]
+      required: [self, result, report, events, cancel]
       additionalProperties: false
       properties:
         self:
           type: string
           pattern: '^/v1/jobs/[^/]+$'
+        cancel:
+          type: string
+          pattern: '^/v1/jobs/[^/]+/cancel$'
         result:
           type: string
           pattern: '^/v1/jobs/[^/]+/result$'

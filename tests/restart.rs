@@ -125,7 +125,7 @@ fn kill_9_loses_no_accepted_job() {
     });
     assert_eq!(j["attempts"], 2, "{j}");
     let r = client()
-        .delete(format!("{}/v1/jobs/{long}", b.base))
+        .post(format!("{}/v1/jobs/{long}/cancel", b.base))
         .send()
         .unwrap();
     assert_eq!(r.status(), 202);
@@ -205,7 +205,7 @@ fn sigterm_hands_the_running_job_back_and_exits() {
         .delete(format!("{}/v1/jobs/{id}", b.base))
         .send()
         .unwrap();
-    assert!(r.status() == 200 || r.status() == 202);
+    assert_eq!(r.status(), 204);
     b.child.kill().unwrap();
     b.child.wait().unwrap();
 }

@@ -246,18 +246,19 @@ async fn json_job_end_to_end_with_every_result_format() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn cancel_running_then_delete() {
     let s = Server::start(|_| {}).await;
-    let id = s
-        .submit(&corkscrew_job("101x51", 10_000, "iterations"))
-        .await;
+    let long = || corkscrew_job("101x51", 10_000, "iterations");
+    let id = s.submit(&long()).await;
     s.wait_job(&id, Duration::from_secs(60), |j| j["status"] == "running")
         .await;
-    let r = s
-        .client
-        .delete(s.url(&format!("/v1/jobs/{id}")))
-        .send()
-        .await
-        .unwrap();
+    let cancel = |id: &str| {
+        s.client
+            .post(s.url(&format!("/v1/jobs/{id}/cancel")))
+            .send()
+    };
+    let r = cancel(&id).await.unwrap();
     assert_eq!(r.status(), 202);
+    let v: Value = r.json().await.unwrap();
+    assert_eq!(v["cancel_requested"], true);
     let job = s.finished(&id).await;
     assert_eq!(job["status"], "cancelled", "{job}");
     let r = s
@@ -267,6 +268,7 @@ async fn cancel_running_then_delete() {
         .await
         .unwrap();
     assert_problem(r, 409, "cancelled").await;
+    assert_problem(cancel(&id).await.unwrap(), 409, "cannot be cancelled").await;
     let r = s
         .client
         .delete(s.url(&format!("/v1/jobs/{id}")))
@@ -281,6 +283,28 @@ async fn cancel_running_then_delete() {
         .await
         .unwrap();
     assert_problem(r, 404, &id).await;
+
+    // deleting a running job stops it and leaves nothing behind
+    let id = s.submit(&long()).await;
+    s.wait_job(&id, Duration::from_secs(60), |j| j["status"] == "running")
+        .await;
+    let r = s
+        .client
+        .delete(s.url(&format!("/v1/jobs/{id}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    let r = s
+        .client
+        .get(s.url(&format!("/v1/jobs/{id}")))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 404, &id).await;
+    // the worker is free again
+    let small = s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
+    assert_eq!(s.finished(&small).await["status"], "succeeded");
     s.stop().await;
 }
 
@@ -303,7 +327,7 @@ async fn full_queue_answers_503_with_retry_after() {
     // a queued job cancelled at once frees its place
     let r = s
         .client
-        .delete(s.url(&format!("/v1/jobs/{queued}")))
+        .post(s.url(&format!("/v1/jobs/{queued}/cancel")))
         .send()
         .await
         .unwrap();
@@ -319,11 +343,13 @@ async fn full_queue_answers_503_with_retry_after() {
         .await
         .unwrap();
     assert_problem(r, 409, "running").await;
-    s.client
+    let r = s
+        .client
         .delete(s.url(&format!("/v1/jobs/{running}")))
         .send()
         .await
         .unwrap();
+    assert_eq!(r.status(), 204);
     s.stop().await;
 }
 

@@ -27,7 +27,8 @@ use crate::solver::quality;
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/v1/jobs", get(list).post(submit))
-        .route("/v1/jobs/{id}", get(status).delete(cancel_or_delete))
+        .route("/v1/jobs/{id}", get(status).delete(delete))
+        .route("/v1/jobs/{id}/cancel", axum::routing::post(cancel))
         .route("/v1/jobs/{id}/result", get(result))
         .route("/v1/jobs/{id}/report", get(report))
         .route("/v1/jobs/{id}/events", get(events))
@@ -83,6 +84,7 @@ impl JobView {
                 "result": format!("{base}/result"),
                 "report": format!("{base}/report"),
                 "events": format!("{base}/events"),
+                "cancel": format!("{base}/cancel"),
             }),
         }
     }
@@ -248,8 +250,22 @@ async fn status(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Js
     Ok(Json(JobView::of(&find(&state, &id).await?)))
 }
 
-/// `DELETE /v1/jobs/{id}`: cancels a queued or running job; deletes a finished one.
-async fn cancel_or_delete(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Response> {
+/// `DELETE /v1/jobs/{id}`: the job is gone, with its input, result and
+/// report. A queued job never runs; a running job is cancelled (its solve
+/// stops within one iteration and writes nothing).
+async fn delete(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<StatusCode> {
+    if state.store.delete(&id).await? {
+        state.running.cancel(&id);
+        Ok(StatusCode::NO_CONTENT)
+    } else {
+        Err(ApiError::job_not_found(&id))
+    }
+}
+
+/// `POST /v1/jobs/{id}/cancel`: cancels a queued job at once (200) or asks a
+/// running one to stop (202, it ends `cancelled`); the job stays, with its
+/// status. A finished job cannot be cancelled (409).
+async fn cancel(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Response> {
     match state.store.cancel(&id).await? {
         CancelOutcome::NotFound => Err(ApiError::job_not_found(&id)),
         CancelOutcome::Cancelled(job) => {
@@ -259,13 +275,13 @@ async fn cancel_or_delete(State(state): State<AppState>, JobId(id): JobId) -> Ap
             state.running.cancel(&id);
             Ok((StatusCode::ACCEPTED, Json(JobView::of(&job))).into_response())
         }
-        CancelOutcome::Finished(_) => {
-            if state.store.delete(&id).await? {
-                Ok(StatusCode::NO_CONTENT.into_response())
-            } else {
-                Err(ApiError::job_not_found(&id))
-            }
-        }
+        CancelOutcome::Finished(job) => Err(ApiError::conflict(
+            "already-finished",
+            format!(
+                "job {} has already {}; it cannot be cancelled",
+                job.id, job.status
+            ),
+        )),
     }
 }
 

@@ -39,6 +39,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/jobs"),
     ("GET", "/v1/jobs/{id}"),
     ("DELETE", "/v1/jobs/{id}"),
+    ("POST", "/v1/jobs/{id}/cancel"),
     ("GET", "/v1/jobs/{id}/result"),
     ("GET", "/v1/jobs/{id}/report"),
     ("GET", "/v1/jobs/{id}/events"),

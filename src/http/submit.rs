@@ -78,8 +78,14 @@ fn object<'a>(raw: &'a RawValue, field: &str) -> ApiResult<&'a RawValue> {
     if raw.get().trim_start().starts_with('{') {
         Ok(raw)
     } else {
+        let slug = match field {
+            "surface" => "invalid-surface",
+            "params" => "invalid-params",
+            "mesh" => "invalid-mesh",
+            _ => "invalid-request",
+        };
         Err(ApiError::invalid(
-            &format!("invalid-{}", field.split('.').next().unwrap_or(field)),
+            slug,
             field,
             format!("{field} must be a JSON object"),
         ))

@@ -466,17 +466,14 @@ impl JobStore for SqliteStore {
         Ok(requeued.rows_affected())
     }
 
-    /// True when the job was deleted (with its input, result and report);
-    /// false when there is no finished job with this id: it does not exist,
-    /// or it is queued or running and was left alone.
+    /// True when the job was deleted (with its input, result and report),
+    /// whatever its status; false when there is no such job.
     async fn delete(&self, id: &str) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "DELETE FROM jobs WHERE id = ? AND status IN ('succeeded', 'failed', 'cancelled')",
-        )
-        .bind(id)
-        .execute(&self.pool)
-        .await
-        .map_err(db)?;
+        let done = sqlx::query("DELETE FROM jobs WHERE id = ?")
+            .bind(id)
+            .execute(&self.pool)
+            .await
+            .map_err(db)?;
         Ok(done.rows_affected() > 0)
     }
 
@@ -1066,7 +1063,7 @@ mod tests {
     }
 
     #[tokio::test]
-    async fn delete_removes_finished_jobs_and_their_data() {
+    async fn delete_removes_jobs_and_their_data() {
         let (_dir, store) = fresh().await;
         let done = store.enqueue(job(1), 10).await.unwrap().id;
         let running = store.enqueue(job(2), 10).await.unwrap().id;
@@ -1075,9 +1072,11 @@ mod tests {
         store.claim("w").await.unwrap().unwrap();
         store.complete(&done, b"r", b"{}").await.unwrap();
 
-        assert!(!store.delete(&running).await.unwrap());
-        assert!(!store.delete(&queued).await.unwrap());
-        assert_eq!(status(&store, &running).await, JobStatus::Running);
+        // a running job's worker is told to stop, and its result is not written
+        assert!(store.delete(&running).await.unwrap());
+        assert!(store.progress(&running, &info(1)).await.unwrap());
+        assert!(!store.complete(&running, b"r", b"{}").await.unwrap());
+        assert_eq!(store.get(&running).await.unwrap(), None);
         assert_eq!(status(&store, &queued).await, JobStatus::Queued);
 
         assert!(store.delete(&done).await.unwrap());
@@ -1093,8 +1092,7 @@ mod tests {
             .unwrap();
         assert_eq!(blobs, 0);
 
-        // A cancelled job can be deleted; a seq is not reused after it.
-        store.cancel(&queued).await.unwrap();
+        // A queued job can be deleted; a seq is not reused after it.
         assert!(store.delete(&queued).await.unwrap());
         let newer = store.enqueue(job(4), 10).await.unwrap().id;
         let seqs: Vec<i64> = sqlx::query_scalar("SELECT seq FROM jobs ORDER BY seq")

@@ -175,8 +175,9 @@ pub trait JobStore: Send + Sync + 'static {
     /// Every running job → queued (or cancelled, as in [`JobStore::requeue`]);
     /// on start, after a crash. Returns how many went back to the queue.
     async fn requeue_running(&self) -> Result<u64, StoreError>;
-    /// Deletes a finished job and its data. False if there is no finished job
-    /// with this id: an unfinished job is not deleted (cancel it first).
+    /// Deletes a job and its data, whatever its status; false if there is no
+    /// such job. A worker running it learns at its next progress write (which
+    /// answers "stop" for a job that is gone) and its result is never written.
     async fn delete(&self, id: &str) -> Result<bool, StoreError>;
     /// How many jobs are in each status.
     async fn counts(&self) -> Result<Vec<(JobStatus, u64)>, StoreError>;
