@@ -31,10 +31,9 @@ fn documented() -> BTreeSet<(String, String)> {
         if let (Some(p), Some(m)) = (
             &path,
             line.strip_prefix("    ").and_then(|l| l.strip_suffix(':')),
-        ) {
-            if ["get", "post", "put", "patch", "delete", "head", "options"].contains(&m) {
-                out.insert((m.to_uppercase(), p.clone()));
-            }
+        ) && ["get", "post", "put", "patch", "delete", "head", "options"].contains(&m)
+        {
+            out.insert((m.to_uppercase(), p.clone()));
         }
     }
     out

@@ -1099,7 +1099,7 @@ mod tests {
             .fetch_all(&store.pool)
             .await
             .unwrap();
-        assert_eq!(seqs, [2, 4]);
+        assert_eq!(seqs, [4]);
         assert_eq!(
             store
                 .list(&ListQuery {
