@@ -408,8 +408,21 @@ paths:
           content:
             text/event-stream:
               schema:
-                type: string
-                description: '`event: update|end` and `data: <Job as JSON>` lines, events separated by a blank line.'
+                description: |
+                  One Server-Sent Event: `event: update` with the job (as
+                  `GET /v1/jobs/{id}` shows it) as JSON in `data` whenever its
+                  status or progress changes; `event: end` with the finished
+                  job (or `{}` if it was deleted meanwhile), after which the
+                  stream closes. Comment lines keep the connection alive.
+                type: object
+                required: [event, data]
+                properties:
+                  event:
+                    type: string
+                    enum: [update, end]
+                  data:
+                    type: string
+                    contentMediaType: application/json
         '400':
           $ref: '#/components/responses/BadRequestPath'
         '404':
