@@ -691,6 +691,65 @@ fn quality_agrees_with_the_checker() {
     );
 }
 
+/// `adapt -o X.glb` / `X.gltf` write glTF; `quality` and `adapt --mesh` read
+/// it back with (u, v) from TEXCOORD_0, and the quads survive the round trip.
+#[test]
+fn gltf_files_in_and_out() {
+    let w = Work::new();
+    w.checker_mesh(&["grid", "table", "21", "11"], "t.json");
+    let mut means = Vec::new();
+    for out in ["t.json", "t.glb", "t.gltf"] {
+        let adapted = format!("adapted-{out}");
+        w.run_ok(&[
+            "adapt",
+            "--surface",
+            "table",
+            "--mesh",
+            "t.json",
+            "--max-iterations",
+            "20",
+            "--stop",
+            "iterations",
+            "-o",
+            &adapted,
+        ]);
+        let bytes = std::fs::read(w.path(&adapted)).expect("read the output");
+        match out.rsplit('.').next() {
+            Some("glb") => assert_eq!(&bytes[..4], b"glTF", "a .glb starts with its magic"),
+            Some("gltf") => {
+                let doc: Value = serde_json::from_slice(&bytes).expect(".gltf is JSON");
+                assert_eq!(doc["asset"]["version"], "2.0");
+            }
+            _ => {}
+        }
+        let q = w.run_ok(&["quality", "--surface", "table", &adapted]);
+        let q: Value = serde_json::from_slice(&q.stdout).expect("quality prints JSON");
+        assert_eq!(count(&q, "cells"), 200, "the quads come back as quads: {q}");
+        means.push(num(&q, "mean_deviation_deg"));
+        // A glTF file is accepted as the input of another run.
+        w.run_ok(&[
+            "adapt",
+            "--surface",
+            "table",
+            "--mesh",
+            &adapted,
+            "--max-iterations",
+            "1",
+            "--stop",
+            "iterations",
+            "-o",
+            "again.json",
+        ]);
+    }
+    // glTF stores (u, v) as f32: the quality agrees to f32 rounding.
+    for m in &means[1..] {
+        assert!(
+            (m - means[0]).abs() <= 1e-4,
+            "JSON and glTF disagree: {means:?}"
+        );
+    }
+}
+
 #[test]
 fn surfaces_lists_the_catalog() {
     let w = Work::new();

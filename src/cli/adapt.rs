@@ -2,9 +2,8 @@
 
 use std::io::Write;
 
-use super::input::{load_mesh, load_surface, write_atomically};
+use super::input::{load_mesh, load_surface, save_mesh, write_atomically};
 use super::{AdaptArgs, CliError};
-use crate::formats::json;
 use crate::solver::generate::GenerateSpec;
 use crate::solver::{self, NoProgress, Parallelism, Params, SolveError};
 
@@ -24,7 +23,7 @@ fn solve_error(e: SolveError) -> CliError {
 pub fn run_adapt(args: &AdaptArgs) -> Result<(), CliError> {
     let surface = load_surface(&args.surface)?;
     let mesh = match (&args.source.mesh, &args.source.generate) {
-        (Some(path), _) => load_mesh(path)?,
+        (Some(path), _) => load_mesh(path, surface.as_ref())?,
         (None, Some(spec)) => {
             let spec = GenerateSpec::parse(spec).map_err(CliError::input)?;
             spec.generate(&surface.domain()).map_err(CliError::input)?
@@ -54,9 +53,12 @@ pub fn run_adapt(args: &AdaptArgs) -> Result<(), CliError> {
         &mut NoProgress,
     )
     .map_err(solve_error)?;
-    write_atomically(&args.output, |f| {
-        json::encode_to(&adapted.mesh, surface.as_ref(), f)
-    })?;
+    save_mesh(
+        &args.output,
+        &adapted.mesh,
+        surface.as_ref(),
+        &adapted.cell_quality,
+    )?;
     if let Some(path) = &args.report {
         write_atomically(path, |f| {
             serde_json::to_writer_pretty(&mut *f, &adapted.report)?;

@@ -25,13 +25,69 @@ pub fn load_surface(arg: &str) -> Result<Box<dyn Surface>, CliError> {
         .map_err(|e| CliError::input(format!("surface: {e}")))
 }
 
-/// A mesh from a file in the JSON mesh format (shape and index checks; the
-/// geometric checks come with the surface).
-pub fn load_mesh(path: &Path) -> Result<Mesh, CliError> {
+/// The mesh file formats, by file name: `.glb`, `.gltf`, anything else JSON.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MeshFile {
+    Json,
+    Glb,
+    Gltf,
+}
+
+impl MeshFile {
+    pub fn of(path: &Path) -> MeshFile {
+        match path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+        {
+            Some("glb") => MeshFile::Glb,
+            Some("gltf") => MeshFile::Gltf,
+            _ => MeshFile::Json,
+        }
+    }
+}
+
+/// A mesh from a file: the JSON mesh format, or `.glb` / `.gltf` with (u, v)
+/// in TEXCOORD_0 (shape and index checks; the geometric checks come with
+/// the surface).
+pub fn load_mesh(path: &Path, surface: &dyn Surface) -> Result<Mesh, CliError> {
     let name = path.display();
     let bytes =
         std::fs::read(path).map_err(|e| CliError::input(format!("mesh file '{name}': {e}")))?;
-    json::decode(&bytes).map_err(|e| CliError::input(format!("mesh '{name}': {e}")))
+    match MeshFile::of(path) {
+        MeshFile::Json => json::decode(&bytes),
+        MeshFile::Glb | MeshFile::Gltf => crate::formats::gltf::decode(
+            &bytes,
+            crate::formats::gltf::UvSource::Texcoord,
+            surface,
+            &crate::formats::gltf::GltfLimits::default(),
+        ),
+    }
+    .map_err(|e| CliError::input(format!("mesh '{name}': {e}")))
+}
+
+/// Writes a mesh in the format its file name says (`.glb`, `.gltf`, else JSON).
+pub fn save_mesh(
+    path: &Path,
+    mesh: &Mesh,
+    surface: &dyn Surface,
+    cell_quality: &[crate::solver::CellQuality],
+) -> Result<(), CliError> {
+    use std::io::Write;
+    write_atomically(path, |f| match MeshFile::of(path) {
+        MeshFile::Json => json::encode_to(mesh, surface, f),
+        MeshFile::Glb => f.write_all(&crate::formats::gltf::encode_glb(
+            mesh,
+            surface,
+            Some(cell_quality),
+        )),
+        MeshFile::Gltf => f.write_all(&crate::formats::gltf::encode_gltf(
+            mesh,
+            surface,
+            Some(cell_quality),
+        )),
+    })
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a

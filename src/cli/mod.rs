@@ -21,7 +21,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use crate::solver::{BoundaryCondition, Quadrature, StopRule, TargetMetric};
 
 pub use adapt::run_adapt;
-pub use input::{load_mesh, load_surface};
+pub use input::{MeshFile, load_mesh, load_surface, save_mesh};
 
 /// Surface-mesh adaptation by the Laplace–Beltrami target-metric method.
 #[derive(Debug, Parser)]
@@ -47,8 +47,8 @@ pub enum Command {
 #[derive(Debug, Args)]
 #[group(required = true, multiple = false)]
 pub struct MeshSource {
-    /// Input mesh (JSON mesh format).
-    #[arg(long, value_name = "IN.json")]
+    /// Input mesh: JSON mesh format, or .glb / .gltf with (u, v) in TEXCOORD_0.
+    #[arg(long, value_name = "IN.json|IN.glb|IN.gltf")]
     pub mesh: Option<PathBuf>,
     /// Generate the input mesh: structured:NUxNV, triangles:NUxNV or delaunay:N[:SEED].
     #[arg(long, value_name = "SPEC")]
@@ -97,8 +97,8 @@ pub struct AdaptArgs {
     /// Solver threads (0: one per core).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub threads: usize,
-    /// Output mesh (JSON mesh format, with xyz).
-    #[arg(short = 'o', long = "output", value_name = "OUT.json")]
+    /// Output mesh, by extension: .glb, .gltf (buffers embedded), else the JSON mesh format.
+    #[arg(short = 'o', long = "output", value_name = "OUT.json|OUT.glb|OUT.gltf")]
     pub output: PathBuf,
     /// Write the quality report (JSON) here.
     #[arg(long, value_name = "REPORT.json")]
@@ -113,8 +113,8 @@ pub struct QualityArgs {
     /// Built-in surface name, @surface.json, or an inline JSON surface definition.
     #[arg(long, value_name = "NAME|@surface.json")]
     pub surface: String,
-    /// The mesh (JSON mesh format).
-    #[arg(value_name = "MESH.json")]
+    /// The mesh (JSON mesh format, .glb or .gltf).
+    #[arg(value_name = "MESH.json|MESH.glb|MESH.gltf")]
     pub mesh: PathBuf,
     /// Include the per-cell values.
     #[arg(long)]
