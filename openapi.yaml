@@ -1616,7 +1616,7 @@ components:
     SolverStats:
       description: Sizes and counts of the linear algebra.
       type: object
-      required: [unknowns, systems, linear, matrix_nnz, factor_nnz, colours, threads]
+      required: [unknowns, systems, linear, matrix_nnz, factor_nnz, colours, threads, phases]
       additionalProperties: false
       properties:
         unknowns:
@@ -1660,6 +1660,36 @@ components:
         threads:
           type: integer
           minimum: 1
+        phases:
+          description: Wall-clock seconds by phase, summed over the run (setup once, before the first iteration).
+          type: object
+          required: [setup, target_metric, assembly, linear, fold_guard, quality]
+          additionalProperties: false
+          properties:
+            setup:
+              description: Topology, boundary constraints, sparsity pattern, symbolic factorisation and the initial quality.
+              type: number
+              minimum: 0
+            target_metric:
+              description: Reference positions of the target metric.
+              type: number
+              minimum: 0
+            assembly:
+              description: Metric, driving terms and element matrices.
+              type: number
+              minimum: 0
+            linear:
+              description: 'Reduced systems: refill, factorisation or preconditioned CG.'
+              type: number
+              minimum: 0
+            fold_guard:
+              description: Fold and domain checks of each new iterate, with damping.
+              type: number
+              minimum: 0
+            quality:
+              description: Surface positions and the quality of each iterate.
+              type: number
+              minimum: 0
 
     SurfaceInfo:
       description: A surface's name, formula, domain and flags.

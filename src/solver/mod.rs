@@ -127,6 +127,27 @@ pub struct SolverStats {
     /// Colours of the parallel assembly.
     pub colours: usize,
     pub threads: usize,
+    /// Wall-clock seconds by phase, summed over the run.
+    pub phases: PhaseSeconds,
+}
+
+/// Where the time of a run went, in wall-clock seconds summed over all
+/// iterations (`setup` once, before the first).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PhaseSeconds {
+    /// Topology, boundary constraints, sparsity pattern, symbolic
+    /// factorisation and the initial quality.
+    pub setup: f64,
+    /// Reference positions of the target metric (eqs. 9–12).
+    pub target_metric: f64,
+    /// Metric, driving terms and element matrices (eqs. 5–8, 13–16).
+    pub assembly: f64,
+    /// Reduced systems: refill, factorisation or preconditioned CG.
+    pub linear: f64,
+    /// Fold and domain checks of the new iterate, with damping.
+    pub fold_guard: f64,
+    /// Surface positions and the quality of each iterate.
+    pub quality: f64,
 }
 
 /// What an adaptation reports.

@@ -43,7 +43,7 @@ use super::mesh::{Mesh, Topology, is_folded};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
 use super::target_metric::reference_positions;
-use super::{Adapted, Params, Report, SolveError, SolverStats};
+use super::{Adapted, Params, PhaseSeconds, Report, SolveError, SolverStats};
 
 /// How many times a step that folds a cell is halved before the run stops.
 pub const MAX_HALVINGS: usize = 12;
@@ -231,15 +231,29 @@ pub(super) fn run(
     let mut damped_steps = 0;
     let mut stop_reason = StopReason::MaxIterations;
     let mut iterations = 0;
+    let mut phases = PhaseSeconds {
+        setup: start.elapsed().as_secs_f64(),
+        ..PhaseSeconds::default()
+    };
+    let mut clock = Instant::now();
+    // Adds the seconds since the last lap to one phase.
+    let mut lap = |phase: &mut f64| {
+        let now = Instant::now();
+        *phase += (now - clock).as_secs_f64();
+        clock = now;
+    };
 
     for it in 1..=params.max_iterations {
         reference_positions(params.metric, &cur, &topology, &mut reference);
+        lap(&mut phases.target_metric);
         asm.assemble(&mesh.cells, &cur, &reference, surface, &eparams)?;
+        lap(&mut phases.assembly);
         next.copy_from_slice(&cur);
         for sys in &mut systems {
             let fixed = &constraints.fixed[sys.coords[0]];
             sys.solve(&asm, fixed, params.lambda2, &cur, &mut next)?;
         }
+        lap(&mut phases.linear);
         if next.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
             return Err(SolveError::NotFinite { iteration: it });
         }
@@ -278,8 +292,10 @@ pub(super) fn run(
             .par_iter_mut()
             .zip(&mesh.cells)
             .for_each(|(f, c)| *f = is_folded(&cur, c));
+        lap(&mut phases.fold_guard);
         quality::positions_into(surface, &cur, &mut xyz);
         let (mean, nfolded) = quality::mean_deviation(&mesh.cells, &cur, &xyz);
+        lap(&mut phases.quality);
         history.push(IterationRecord {
             iteration: it,
             displacement,
@@ -354,6 +370,7 @@ pub(super) fn run(
             factor_nnz: systems.iter().map(|s| s.factor_nnz()).sum(),
             colours: asm.colour_count(),
             threads: rayon::current_num_threads(),
+            phases,
         },
     };
     Ok(Adapted {
