@@ -149,7 +149,7 @@ pub async fn launch_with_tcp_listener(
         addr = %listener.local_addr()?,
         workers = workers.len(),
         threads_per_solve = ctx.threads_per_solve,
-        store = %state.config.store_url(),
+        store = %crate::jobs::store::redacted_url(&state.config.store_url()),
         "beltrami is serving"
     );
     let app = router(state);

@@ -191,10 +191,12 @@ pub trait JobStore: Send + Sync + 'static {
 ///   (`sqlite://data/jobs.db`) or absolute (`sqlite:///var/lib/beltrami/jobs.db`),
 ///   created if missing; PATH is taken literally (no `?options`);
 /// - `sqlite::memory:` (or `sqlite://:memory:`): a store in memory, for trials;
-/// - `postgres://…` / `postgresql://…`: not built yet ([`StoreError::Unavailable`]).
+/// - `postgres://…` / `postgresql://…`: a PostgreSQL database (see
+///   [`super::postgres`]), shared by every process given the same URL.
 ///
 /// Anything else is a [`StoreError::BadUrl`].
 pub async fn open(url: &str) -> Result<Arc<dyn JobStore>, StoreError> {
+    use super::postgres::PostgresStore;
     use super::sqlite::SqliteStore;
 
     if url == "sqlite::memory:" || url == "sqlite://:memory:" {
@@ -210,16 +212,47 @@ pub async fn open(url: &str) -> Result<Arc<dyn JobStore>, StoreError> {
         return Ok(Arc::new(SqliteStore::open(Path::new(path)).await?));
     }
     if url.starts_with("postgres://") || url.starts_with("postgresql://") {
-        return Err(StoreError::Unavailable(
-            "the PostgreSQL store is not available in this build yet".to_string(),
-        ));
+        return Ok(Arc::new(PostgresStore::open(url).await?));
     }
     Err(StoreError::BadUrl(url.to_string()))
+}
+
+/// A store URL fit for logs: a password in it (`scheme://user:password@host`)
+/// is replaced by `***`.
+pub fn redacted_url(url: &str) -> String {
+    let Some((scheme, rest)) = url.split_once("://") else {
+        return url.to_string();
+    };
+    let authority_end = rest.find(['/', '?']).unwrap_or(rest.len());
+    let (authority, tail) = rest.split_at(authority_end);
+    match authority.rsplit_once('@') {
+        Some((userinfo, host)) => match userinfo.split_once(':') {
+            Some((user, _password)) => format!("{scheme}://{user}:***@{host}{tail}"),
+            None => url.to_string(),
+        },
+        None => url.to_string(),
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn passwords_do_not_reach_the_logs() {
+        assert_eq!(
+            redacted_url("postgres://app:s3cr@t@db:5432/jobs?sslmode=require"),
+            "postgres://app:***@db:5432/jobs?sslmode=require"
+        );
+        for kept in [
+            "postgres://app@db/jobs",
+            "postgres://db/jobs?options=-c%20search_path%3Dx",
+            "sqlite://data/jobs.db",
+            "sqlite::memory:",
+        ] {
+            assert_eq!(redacted_url(kept), kept);
+        }
+    }
 
     #[tokio::test]
     async fn open_picks_the_store_from_the_url() {
@@ -232,8 +265,9 @@ mod tests {
         let store = open("sqlite::memory:").await.unwrap();
         store.ping().await.unwrap();
 
-        match open("postgres://localhost/jobs").await {
-            Err(StoreError::Unavailable(m)) => assert!(m.contains("PostgreSQL"), "{m}"),
+        // Nothing listens on port 1: the store is unavailable, and says where.
+        match open("postgres://beltrami@127.0.0.1:1/jobs").await {
+            Err(StoreError::Unavailable(m)) => assert!(m.contains("127.0.0.1:1/jobs"), "{m}"),
             other => panic!("expected Unavailable, got {:?}", other.map(|_| ())),
         }
         for bad in ["mysql://localhost/jobs", "jobs.db", "sqlite://", ""] {

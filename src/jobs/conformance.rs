@@ -1,0 +1,599 @@
+//! The behaviour every [`JobStore`] must have, as test bodies that run
+//! against each backend: `store_conformance!` in a backend's test module makes
+//! one `#[tokio::test]` of each.
+
+use std::collections::HashSet;
+use std::future::Future;
+use std::sync::Arc;
+
+use super::store::{CancelOutcome, JobError, JobStatus, JobStore, ListQuery, NewJob, StoreError};
+use crate::solver::IterationInfo;
+
+/// A database for one test. `open` may be called more than once: each call
+/// opens the same database again, as a restarted process would.
+pub trait Backend {
+    fn open(&self) -> impl Future<Output = Arc<dyn JobStore>>;
+}
+
+/// `#[tokio::test]`s of every conformance test, on the backend that
+/// `$backend` (an async expression) gives.
+macro_rules! store_conformance {
+    ($backend:expr) => {
+        store_conformance!(@tests $backend;
+            a_job_runs_to_success, a_job_fails, cancelling_a_queued_job_ends_it,
+            cancelling_a_running_job_asks_its_worker, a_handed_back_job_runs_again,
+            a_handed_back_job_with_a_cancel_request_ends_cancelled,
+            running_jobs_go_back_to_the_queue_after_a_crash, the_queue_has_a_capacity,
+            the_list_pages_newest_first, delete_removes_jobs_and_their_data,
+            counts_include_every_status);
+        store_conformance!(@concurrent $backend;
+            concurrent_enqueues_respect_the_capacity, concurrent_claims_never_share_a_job);
+    };
+    (@tests $backend:expr; $($name:ident),*) => {$(
+        #[tokio::test]
+        async fn $name() {
+            let backend = $backend.await;
+            $crate::jobs::conformance::$name(&backend).await;
+        }
+    )*};
+    (@concurrent $backend:expr; $($name:ident),*) => {$(
+        #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
+        async fn $name() {
+            let backend = $backend.await;
+            $crate::jobs::conformance::$name(&backend).await;
+        }
+    )*};
+}
+pub(crate) use store_conformance;
+
+fn job(n: usize) -> NewJob {
+    NewJob {
+        spec: serde_json::json!({ "surface": "plane", "n": n }),
+        input: format!("mesh {n}").into_bytes(),
+    }
+}
+
+fn info(iteration: usize) -> IterationInfo {
+    IterationInfo {
+        iteration,
+        max_iterations: 20,
+        displacement: 0.125,
+        mean_deviation_deg: 3.5,
+        folded_cells: 0,
+        best_iteration: iteration,
+        best_mean_deviation_deg: 3.5,
+    }
+}
+
+async fn status(store: &dyn JobStore, id: &str) -> JobStatus {
+    store.get(id).await.unwrap().unwrap().status
+}
+
+pub async fn a_job_runs_to_success(backend: &impl Backend) {
+    let store = backend.open().await;
+    let queued = store.enqueue(job(1), 10).await.unwrap();
+    assert_eq!(queued.status, JobStatus::Queued);
+    assert_eq!(
+        queued.spec,
+        serde_json::json!({ "surface": "plane", "n": 1 })
+    );
+    assert_eq!(queued.attempts, 0);
+    assert!(queued.started_at_ms.is_none() && queued.finished_at_ms.is_none());
+    assert!(uuid::Uuid::parse_str(&queued.id).is_ok());
+    assert_eq!(store.get(&queued.id).await.unwrap(), Some(queued.clone()));
+    assert_eq!(store.input(&queued.id).await.unwrap().unwrap(), b"mesh 1");
+    assert_eq!(store.result(&queued.id).await.unwrap(), None);
+
+    let (running, input) = store.claim("w1").await.unwrap().unwrap();
+    assert_eq!(running.id, queued.id);
+    assert_eq!(input, b"mesh 1");
+    assert_eq!(running.status, JobStatus::Running);
+    assert_eq!(running.attempts, 1);
+    assert!(running.started_at_ms.is_some());
+    assert!(store.claim("w2").await.unwrap().is_none());
+
+    assert!(!store.progress(&queued.id, &info(3)).await.unwrap());
+    let got = store.get(&queued.id).await.unwrap().unwrap();
+    assert_eq!(got.progress, Some(info(3)));
+
+    assert!(
+        store
+            .complete(&queued.id, b"adapted", b"{\"ok\":true}")
+            .await
+            .unwrap()
+    );
+    let done = store.get(&queued.id).await.unwrap().unwrap();
+    assert_eq!(done.status, JobStatus::Succeeded);
+    assert!(done.finished_at_ms.is_some());
+    assert_eq!(done.progress, Some(info(3)));
+    assert_eq!(done.error, None);
+    assert_eq!(store.result(&queued.id).await.unwrap().unwrap(), b"adapted");
+    assert_eq!(
+        store.report(&queued.id).await.unwrap().unwrap(),
+        b"{\"ok\":true}"
+    );
+    assert_eq!(store.input(&queued.id).await.unwrap().unwrap(), b"mesh 1");
+
+    // Finished: no second ending, no progress.
+    assert!(!store.complete(&queued.id, b"again", b"{}").await.unwrap());
+    assert!(
+        !store
+            .fail(
+                &queued.id,
+                &JobError {
+                    kind: "x".into(),
+                    message: "y".into()
+                }
+            )
+            .await
+            .unwrap()
+    );
+    assert!(!store.finish_cancelled(&queued.id).await.unwrap());
+    assert!(!store.requeue(&queued.id).await.unwrap());
+    assert!(store.progress(&queued.id, &info(4)).await.unwrap());
+    assert_eq!(store.get(&queued.id).await.unwrap().unwrap(), done);
+    assert_eq!(store.result(&queued.id).await.unwrap().unwrap(), b"adapted");
+
+    // Unknown ids.
+    assert_eq!(store.get("nope").await.unwrap(), None);
+    assert_eq!(store.input("nope").await.unwrap(), None);
+    assert!(!store.complete("nope", b"", b"").await.unwrap());
+    assert!(store.progress("nope", &info(1)).await.unwrap());
+    assert_eq!(store.cancel("nope").await.unwrap(), CancelOutcome::NotFound);
+}
+
+pub async fn a_job_fails(backend: &impl Backend) {
+    let store = backend.open().await;
+    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    // Not running yet: fail does nothing.
+    let error = JobError {
+        kind: "solver".into(),
+        message: "folded cells".into(),
+    };
+    assert!(!store.fail(&id, &error).await.unwrap());
+    assert_eq!(status(&*store, &id).await, JobStatus::Queued);
+
+    store.claim("w").await.unwrap().unwrap();
+    assert!(store.fail(&id, &error).await.unwrap());
+    let failed = store.get(&id).await.unwrap().unwrap();
+    assert_eq!(failed.status, JobStatus::Failed);
+    assert_eq!(failed.error, Some(error));
+    assert!(failed.finished_at_ms.is_some());
+    assert_eq!(store.result(&id).await.unwrap(), None);
+    assert!(!store.complete(&id, b"late", b"{}").await.unwrap());
+    assert_eq!(status(&*store, &id).await, JobStatus::Failed);
+    assert!(matches!(store.cancel(&id).await.unwrap(), CancelOutcome::Finished(j) if j == failed));
+}
+
+pub async fn cancelling_a_queued_job_ends_it(backend: &impl Backend) {
+    let store = backend.open().await;
+    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    let CancelOutcome::Cancelled(cancelled) = store.cancel(&id).await.unwrap() else {
+        panic!("expected Cancelled");
+    };
+    assert_eq!(cancelled.status, JobStatus::Cancelled);
+    assert!(cancelled.finished_at_ms.is_some());
+    assert!(store.claim("w").await.unwrap().is_none());
+    assert_eq!(
+        store.cancel(&id).await.unwrap(),
+        CancelOutcome::Finished(cancelled)
+    );
+}
+
+pub async fn cancelling_a_running_job_asks_its_worker(backend: &impl Backend) {
+    let store = backend.open().await;
+    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    store.claim("w").await.unwrap().unwrap();
+    assert!(!store.progress(&id, &info(1)).await.unwrap());
+
+    let CancelOutcome::Requested(requested) = store.cancel(&id).await.unwrap() else {
+        panic!("expected Requested");
+    };
+    assert_eq!(requested.status, JobStatus::Running);
+    assert!(requested.cancel_requested);
+    // Asking again changes nothing.
+    assert!(matches!(
+        store.cancel(&id).await.unwrap(),
+        CancelOutcome::Requested(_)
+    ));
+
+    assert!(store.progress(&id, &info(2)).await.unwrap());
+    assert!(store.finish_cancelled(&id).await.unwrap());
+    let cancelled = store.get(&id).await.unwrap().unwrap();
+    assert_eq!(cancelled.status, JobStatus::Cancelled);
+    assert!(cancelled.finished_at_ms.is_some());
+    assert_eq!(cancelled.progress, Some(info(2)));
+
+    // A late result does not overwrite the cancellation.
+    assert!(!store.complete(&id, b"late", b"{}").await.unwrap());
+    assert_eq!(store.get(&id).await.unwrap().unwrap(), cancelled);
+    assert_eq!(store.result(&id).await.unwrap(), None);
+    assert!(!store.finish_cancelled(&id).await.unwrap());
+}
+
+pub async fn a_handed_back_job_runs_again(backend: &impl Backend) {
+    let store = backend.open().await;
+    let first = store.enqueue(job(1), 10).await.unwrap().id;
+    let second = store.enqueue(job(2), 10).await.unwrap().id;
+    let (claimed, _) = store.claim("w1").await.unwrap().unwrap();
+    assert_eq!(claimed.id, first);
+    store.progress(&first, &info(5)).await.unwrap();
+
+    assert!(store.requeue(&first).await.unwrap());
+    let requeued = store.get(&first).await.unwrap().unwrap();
+    assert_eq!(requeued.status, JobStatus::Queued);
+    assert_eq!(requeued.started_at_ms, None);
+    assert_eq!(requeued.progress, None);
+    assert_eq!(requeued.attempts, 1);
+    assert!(!store.requeue(&first).await.unwrap());
+    assert!(!store.requeue(&second).await.unwrap());
+
+    // It keeps its place at the head of the queue.
+    let (again, input) = store.claim("w2").await.unwrap().unwrap();
+    assert_eq!(again.id, first);
+    assert_eq!(again.attempts, 2);
+    assert_eq!(input, b"mesh 1");
+}
+
+pub async fn a_handed_back_job_with_a_cancel_request_ends_cancelled(backend: &impl Backend) {
+    let store = backend.open().await;
+    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    store.claim("w").await.unwrap().unwrap();
+    store.cancel(&id).await.unwrap();
+    assert!(store.requeue(&id).await.unwrap());
+    assert_eq!(status(&*store, &id).await, JobStatus::Cancelled);
+    assert!(store.claim("w").await.unwrap().is_none());
+}
+
+pub async fn running_jobs_go_back_to_the_queue_after_a_crash(backend: &impl Backend) {
+    let (a, b, c, d) = {
+        let store = backend.open().await;
+        let a = store.enqueue(job(1), 10).await.unwrap().id;
+        let b = store.enqueue(job(2), 10).await.unwrap().id;
+        let c = store.enqueue(job(3), 10).await.unwrap().id;
+        let d = store.enqueue(job(4), 10).await.unwrap().id;
+        store.claim("w1").await.unwrap().unwrap();
+        store.claim("w2").await.unwrap().unwrap();
+        store.claim("w3").await.unwrap().unwrap();
+        store.progress(&a, &info(2)).await.unwrap();
+        store.cancel(&c).await.unwrap();
+        // The process dies: the store is dropped without closing it.
+        (a, b, c, d)
+    };
+    let store = backend.open().await;
+    assert_eq!(status(&*store, &a).await, JobStatus::Running);
+    assert_eq!(status(&*store, &b).await, JobStatus::Running);
+    assert_eq!(status(&*store, &c).await, JobStatus::Running);
+    assert_eq!(status(&*store, &d).await, JobStatus::Queued);
+
+    assert_eq!(store.requeue_running().await.unwrap(), 2);
+    for id in [&a, &b] {
+        let job = store.get(id).await.unwrap().unwrap();
+        assert_eq!(job.status, JobStatus::Queued);
+        assert_eq!(job.attempts, 1);
+        assert_eq!(job.progress, None);
+        assert_eq!(job.started_at_ms, None);
+    }
+    // Its cancellation had been asked for: it does not run again.
+    assert_eq!(status(&*store, &c).await, JobStatus::Cancelled);
+    assert_eq!(store.requeue_running().await.unwrap(), 0);
+
+    // The queue order is the enqueue order.
+    let mut order = Vec::new();
+    while let Some((job, input)) = store.claim("w").await.unwrap() {
+        assert_eq!(store.input(&job.id).await.unwrap().unwrap(), input);
+        order.push(job.id);
+    }
+    assert_eq!(order, [a, b, d]);
+}
+
+pub async fn the_queue_has_a_capacity(backend: &impl Backend) {
+    let store = backend.open().await;
+    let ids: Vec<String> = {
+        let mut ids = Vec::new();
+        for n in 0..3 {
+            ids.push(store.enqueue(job(n), 3).await.unwrap().id);
+        }
+        ids
+    };
+    match store.enqueue(job(3), 3).await {
+        Err(StoreError::QueueFull { capacity: 3 }) => {}
+        other => panic!("expected QueueFull, got {other:?}"),
+    }
+    assert_eq!(
+        store
+            .list(&ListQuery {
+                limit: 10,
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .jobs
+            .len(),
+        3
+    );
+
+    // Running, cancelled and finished jobs do not count.
+    store.claim("w").await.unwrap().unwrap();
+    store.enqueue(job(4), 3).await.unwrap();
+    assert!(store.enqueue(job(5), 3).await.is_err());
+    store.cancel(&ids[1]).await.unwrap();
+    store.enqueue(job(6), 3).await.unwrap();
+    assert!(store.enqueue(job(7), 3).await.is_err());
+    store.complete(&ids[0], b"r", b"{}").await.unwrap();
+    assert!(store.enqueue(job(8), 3).await.is_err());
+    assert!(matches!(
+        store.enqueue(job(9), 0).await,
+        Err(StoreError::QueueFull { capacity: 0 })
+    ));
+}
+
+pub async fn concurrent_enqueues_respect_the_capacity(backend: &impl Backend) {
+    let store = backend.open().await;
+    let tasks: Vec<_> = (0..24)
+        .map(|n| {
+            let store = Arc::clone(&store);
+            tokio::spawn(async move { store.enqueue(job(n), 10).await })
+        })
+        .collect();
+    let mut accepted = 0;
+    for task in tasks {
+        match task.await.unwrap() {
+            Ok(_) => accepted += 1,
+            Err(StoreError::QueueFull { capacity: 10 }) => {}
+            Err(e) => panic!("unexpected error: {e}"),
+        }
+    }
+    assert_eq!(accepted, 10);
+    let counts = store.counts().await.unwrap();
+    assert_eq!(counts[0], (JobStatus::Queued, 10));
+}
+
+pub async fn concurrent_claims_never_share_a_job(backend: &impl Backend) {
+    let store = backend.open().await;
+    let mut enqueued = HashSet::new();
+    for n in 0..50 {
+        enqueued.insert(store.enqueue(job(n), 100).await.unwrap().id);
+    }
+    let tasks: Vec<_> = (0..8)
+        .map(|t| {
+            let store = Arc::clone(&store);
+            tokio::spawn(async move {
+                let worker = format!("w{t}");
+                let mut mine = Vec::new();
+                while let Some((job, input)) = store.claim(&worker).await.unwrap() {
+                    assert_eq!(job.status, JobStatus::Running);
+                    assert_eq!(job.attempts, 1);
+                    assert_eq!(input, format!("mesh {}", job.spec["n"]).into_bytes());
+                    mine.push(job.id);
+                    tokio::task::yield_now().await;
+                }
+                mine
+            })
+        })
+        .collect();
+    let mut claimed = Vec::new();
+    for task in tasks {
+        claimed.extend(task.await.unwrap());
+    }
+    assert_eq!(claimed.len(), 50, "every job claimed exactly once");
+    let unique: HashSet<String> = claimed.into_iter().collect();
+    assert_eq!(unique, enqueued);
+    let counts = store.counts().await.unwrap();
+    assert!(counts.contains(&(JobStatus::Running, 50)));
+    assert!(counts.contains(&(JobStatus::Queued, 0)));
+}
+
+pub async fn the_list_pages_newest_first(backend: &impl Backend) {
+    let store = backend.open().await;
+    let mut ids = Vec::new();
+    for n in 0..23 {
+        ids.push(store.enqueue(job(n), 100).await.unwrap().id);
+    }
+    // Jobs 0..5 run; 0 and 1 finish.
+    for _ in 0..5 {
+        store.claim("w").await.unwrap().unwrap();
+    }
+    store.complete(&ids[0], b"r", b"{}").await.unwrap();
+    store
+        .fail(
+            &ids[1],
+            &JobError {
+                kind: "solver".into(),
+                message: "m".into(),
+            },
+        )
+        .await
+        .unwrap();
+
+    let newest_first: Vec<String> = ids.iter().rev().cloned().collect();
+    let store_ref = &store;
+    let pages = move |status: Option<JobStatus>, limit: usize| {
+        let store = store_ref;
+        async move {
+            let mut seen = Vec::new();
+            let mut after = None;
+            let mut pages = 0;
+            loop {
+                let page = store
+                    .list(&ListQuery {
+                        status,
+                        limit,
+                        after: after.clone(),
+                    })
+                    .await
+                    .unwrap();
+                assert!(page.jobs.len() <= limit);
+                pages += 1;
+                seen.extend(page.jobs.into_iter().map(|j| (j.id, j.status)));
+                match page.next {
+                    Some(next) => after = Some(next),
+                    None => break,
+                }
+            }
+            (seen, pages)
+        }
+    };
+
+    let (all, n_pages) = pages(None, 5).await;
+    assert_eq!(n_pages, 5);
+    assert_eq!(
+        all.iter().map(|(id, _)| id.clone()).collect::<Vec<_>>(),
+        newest_first
+    );
+    // An exact multiple of the limit has no empty last page.
+    let (all, n_pages) = pages(None, 23).await;
+    assert_eq!((all.len(), n_pages), (23, 1));
+    let (one_by_one, n_pages) = pages(None, 1).await;
+    assert_eq!((one_by_one.len(), n_pages), (23, 23));
+
+    let (queued, _) = pages(Some(JobStatus::Queued), 4).await;
+    assert_eq!(
+        queued.iter().map(|(id, _)| id.clone()).collect::<Vec<_>>(),
+        newest_first[..18]
+    );
+    assert!(queued.iter().all(|(_, s)| *s == JobStatus::Queued));
+    let (running, _) = pages(Some(JobStatus::Running), 2).await;
+    assert_eq!(
+        running.iter().map(|(id, _)| id.clone()).collect::<Vec<_>>(),
+        [ids[4].clone(), ids[3].clone(), ids[2].clone()]
+    );
+    let (cancelled, _) = pages(Some(JobStatus::Cancelled), 2).await;
+    assert!(cancelled.is_empty());
+
+    // Jobs enqueued while paging come before the cursor, not into later pages.
+    let first = store
+        .list(&ListQuery {
+            status: None,
+            limit: 10,
+            after: None,
+        })
+        .await
+        .unwrap();
+    store.enqueue(job(99), 100).await.unwrap();
+    let second = store
+        .list(&ListQuery {
+            status: None,
+            limit: 10,
+            after: first.next.clone(),
+        })
+        .await
+        .unwrap();
+    assert_eq!(second.jobs[0].id, newest_first[10]);
+
+    // Bad cursors and a zero limit give an empty page, not an error.
+    for bad in ["", "abc", "12x", "1e3"] {
+        let page = store
+            .list(&ListQuery {
+                status: None,
+                limit: 10,
+                after: Some(bad.into()),
+            })
+            .await
+            .unwrap();
+        assert!(page.jobs.is_empty() && page.next.is_none(), "{bad}");
+    }
+    let page = store
+        .list(&ListQuery {
+            status: None,
+            limit: 0,
+            after: None,
+        })
+        .await
+        .unwrap();
+    assert!(page.jobs.is_empty() && page.next.is_none());
+}
+
+pub async fn delete_removes_jobs_and_their_data(backend: &impl Backend) {
+    let store = backend.open().await;
+    let done = store.enqueue(job(1), 10).await.unwrap().id;
+    let running = store.enqueue(job(2), 10).await.unwrap().id;
+    let queued = store.enqueue(job(3), 10).await.unwrap().id;
+    store.claim("w").await.unwrap().unwrap();
+    store.claim("w").await.unwrap().unwrap();
+    store.complete(&done, b"r", b"{}").await.unwrap();
+
+    // a running job's worker is told to stop, and its result is not written
+    assert!(store.delete(&running).await.unwrap());
+    assert!(store.progress(&running, &info(1)).await.unwrap());
+    assert!(!store.complete(&running, b"r", b"{}").await.unwrap());
+    assert_eq!(store.get(&running).await.unwrap(), None);
+    assert_eq!(status(&*store, &queued).await, JobStatus::Queued);
+
+    assert!(store.delete(&done).await.unwrap());
+    assert_eq!(store.get(&done).await.unwrap(), None);
+    assert_eq!(store.input(&done).await.unwrap(), None);
+    assert_eq!(store.result(&done).await.unwrap(), None);
+    assert!(!store.delete(&done).await.unwrap());
+    assert!(!store.delete("nope").await.unwrap());
+    assert_eq!(store.report(&done).await.unwrap(), None);
+
+    // The newest job (queued) can be deleted, and the cursor (the insertion
+    // counter) of a job enqueued after it is not the deleted one's: counters
+    // are never reused.
+    let newest_cursor = |store: Arc<dyn JobStore>| async move {
+        let page = store
+            .list(&ListQuery {
+                limit: 1,
+                ..Default::default()
+            })
+            .await
+            .unwrap();
+        page.next.expect("a next page").parse::<i64>().unwrap()
+    };
+    let newest = store.enqueue(job(5), 10).await.unwrap().id;
+    let before = newest_cursor(Arc::clone(&store)).await;
+    assert!(store.delete(&newest).await.unwrap());
+    let newer = store.enqueue(job(4), 10).await.unwrap().id;
+    let after = newest_cursor(Arc::clone(&store)).await;
+    assert!(after > before, "cursor {after} after {before}");
+    assert_eq!(
+        store
+            .list(&ListQuery {
+                limit: 10,
+                ..Default::default()
+            })
+            .await
+            .unwrap()
+            .jobs[0]
+            .id,
+        newer
+    );
+}
+
+pub async fn counts_include_every_status(backend: &impl Backend) {
+    let store = backend.open().await;
+    let zero: Vec<_> = JobStatus::ALL.iter().map(|&s| (s, 0)).collect();
+    assert_eq!(store.counts().await.unwrap(), zero);
+    store.ping().await.unwrap();
+
+    let mut ids = Vec::new();
+    for n in 0..6 {
+        ids.push(store.enqueue(job(n), 10).await.unwrap().id);
+    }
+    for _ in 0..4 {
+        store.claim("w").await.unwrap().unwrap();
+    }
+    store.complete(&ids[0], b"r", b"{}").await.unwrap();
+    store
+        .fail(
+            &ids[1],
+            &JobError {
+                kind: "k".into(),
+                message: "m".into(),
+            },
+        )
+        .await
+        .unwrap();
+    store.cancel(&ids[5]).await.unwrap();
+    assert_eq!(
+        store.counts().await.unwrap(),
+        [
+            (JobStatus::Queued, 1),
+            (JobStatus::Running, 2),
+            (JobStatus::Succeeded, 1),
+            (JobStatus::Failed, 1),
+            (JobStatus::Cancelled, 1),
+        ]
+    );
+}
