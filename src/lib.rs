@@ -10,4 +10,5 @@ pub mod config;
 pub mod formats;
 pub mod http;
 pub mod jobs;
+pub mod render;
 pub mod solver;
