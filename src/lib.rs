@@ -11,4 +11,5 @@ pub mod formats;
 pub mod http;
 pub mod jobs;
 pub mod render;
+pub mod repro;
 pub mod solver;

@@ -867,3 +867,200 @@ fn explicit_and_parametric_surfaces_match_the_builtin() {
         assert!(apart <= 1e-9, "{name}: nodes differ by {apart}");
     }
 }
+
+// ---------------------------------------------------------------------------
+// 11. The paper's tables and figures, and pictures of meshes.
+
+/// Decodes a PNG and checks its size and that it is not blank.
+fn assert_picture(png: &[u8], width: u32, height: u32) {
+    let pm = tiny_skia::Pixmap::decode_png(png).expect("a valid PNG");
+    assert_eq!((pm.width(), pm.height()), (width, height));
+    let colours: BTreeSet<(u8, u8, u8)> = pm
+        .pixels()
+        .iter()
+        .map(|p| (p.red() >> 3, p.green() >> 3, p.blue() >> 3))
+        .collect();
+    assert!(colours.len() > 20, "only {} colours", colours.len());
+    let inked = pm
+        .pixels()
+        .iter()
+        .filter(|p| p.red() < 240 || p.green() < 240 || p.blue() < 240)
+        .count();
+    assert!(
+        inked * 20 > pm.pixels().len(),
+        "mostly blank: {inked} pixels"
+    );
+}
+
+#[test]
+fn repro_table1_writes_every_row_as_json_and_markdown() {
+    let w = Work::new();
+    let out = w.run_ok(&[
+        "repro",
+        "table1",
+        "--grid",
+        "21x11",
+        "--json",
+        "t.json",
+        "--markdown",
+        "t.md",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("paper mean"), "{stdout}");
+    assert!(stdout.contains("400 Picard iterations"), "{stdout}");
+    let t = w.read_json("t.json");
+    let rows = t["rows"].as_array().expect("rows");
+    let lambdas: Vec<Value> = rows.iter().map(|r| r["lambda2"].clone()).collect();
+    assert_eq!(
+        lambdas,
+        vec![
+            Value::Null,
+            json!(0.0002),
+            json!(0.0005),
+            json!(0.001),
+            json!(0.002),
+            json!(0.004),
+            json!(0.005)
+        ]
+    );
+    let paper = [30.8, 28.7, 25.3, 19.1, 16.2, 27.4, 31.5];
+    for (r, p) in rows.iter().zip(paper) {
+        let keys: BTreeSet<&str> = r.as_object().unwrap().keys().map(String::as_str).collect();
+        assert_eq!(
+            keys,
+            BTreeSet::from([
+                "lambda2",
+                "paper_mean",
+                "paper_std",
+                "mean",
+                "std",
+                "folded_cells"
+            ])
+        );
+        assert_eq!(num(r, "paper_mean"), p);
+        assert!(num(r, "mean") > 0.0 && num(r, "std") > 0.0, "{r}");
+        assert_eq!(count(r, "folded_cells"), 0, "{r}");
+    }
+    let md = std::fs::read_to_string(w.path("t.md")).unwrap();
+    assert_eq!(md.lines().count(), 9, "{md}");
+    assert!(
+        md.lines()
+            .nth(2)
+            .unwrap()
+            .starts_with("| initial | 30.80 | 13.40 |"),
+        "{md}"
+    );
+}
+
+#[test]
+fn repro_table2_prints_initial_adapted_and_paper() {
+    let w = Work::new();
+    let out = w.run_ok(&["repro", "table2", "--grid", "21x11", "--json", "t.json"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("11.20") && stdout.contains("3.95"),
+        "{stdout}"
+    );
+    let rows = w.read_json("t.json")["rows"].as_array().unwrap().clone();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["lambda2"], Value::Null);
+    assert_eq!(rows[1]["lambda2"], json!(0.001));
+}
+
+#[test]
+fn repro_bad_input_exits_2() {
+    let w = Work::new();
+    assert_bad_input(&w, &["repro", "table1", "--grid", "ten"], "--grid");
+    assert_bad_input(&w, &["repro", "table1", "--grid", "1x5"], "--grid");
+    assert_bad_input(
+        &w,
+        &["repro", "figures", "--out", "f", "--only", "99"],
+        "99",
+    );
+    assert_bad_input(
+        &w,
+        &["repro", "figures", "--out", "f", "--size", "10x10"],
+        "size",
+    );
+}
+
+#[test]
+fn repro_figures_writes_a_png_per_figure_asked() {
+    let w = Work::new();
+    w.run_ok(&[
+        "repro", "figures", "--out", "figs", "--only", "3,8", "--size", "500x240",
+    ]);
+    let names: BTreeSet<String> = std::fs::read_dir(w.path("figs"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(
+        names,
+        BTreeSet::from(["fig03.png".into(), "fig08.png".into()])
+    );
+    for n in &names {
+        assert_picture(&std::fs::read(w.path("figs").join(n)).unwrap(), 500, 240);
+    }
+}
+
+#[test]
+fn render_writes_png_and_svg() {
+    let w = Work::new();
+    w.checker_mesh(&["grid", "corkscrew", "21", "11"], "g.json");
+    for (view, color) in [("parameter", "quality"), ("surface", "curvature")] {
+        w.run_ok(&[
+            "render",
+            "--surface",
+            "corkscrew",
+            "g.json",
+            "-o",
+            "g.png",
+            "--view",
+            view,
+            "--color",
+            color,
+            "--size",
+            "400x300",
+        ]);
+        assert_picture(&std::fs::read(w.path("g.png")).unwrap(), 400, 300);
+    }
+    w.run_ok(&["render", "--surface", "corkscrew", "g.json", "-o", "g.svg"]);
+    let svg = std::fs::read_to_string(w.path("g.svg")).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("<polygon"),
+        "{svg:.200}"
+    );
+    assert_eq!(svg.matches("<polygon").count(), 20 * 10 + 1);
+}
+
+#[test]
+fn render_bad_input_exits_2() {
+    let w = Work::new();
+    w.checker_mesh(&["grid", "corkscrew", "5", "5"], "g.json");
+    let base = ["render", "--surface", "corkscrew", "g.json", "-o"];
+    let with = |extra: &[&'static str]| -> Vec<&str> {
+        base.iter().copied().chain(extra.iter().copied()).collect()
+    };
+    assert_bad_input(&w, &with(&["p.png", "--view", "side"]), "view");
+    assert_bad_input(&w, &with(&["p.png", "--color", "rainbow"]), "colouring");
+    assert_bad_input(&w, &with(&["p.png", "--size", "5000x100"]), "size");
+    assert_bad_input(&w, &with(&["p.png", "--size", "big"]), "size");
+    assert_bad_input(&w, &with(&["p.gif"]), ".png or .svg");
+    assert_bad_input(
+        &w,
+        &[
+            "render",
+            "--surface",
+            "corkscrew",
+            "missing.json",
+            "-o",
+            "p.png",
+        ],
+        "missing.json",
+    );
+    assert_bad_input(
+        &w,
+        &["render", "--surface", "moebius", "g.json", "-o", "p.png"],
+        "moebius",
+    );
+}

@@ -1,5 +1,5 @@
 //! The command-line front end: `beltrami adapt`, `beltrami quality`,
-//! `beltrami surfaces`. A thin shell around [`crate::solver`] and
+//! `beltrami surfaces`, `beltrami serve`, `beltrami render`, `beltrami repro`. A thin shell around [`crate::solver`] and
 //! [`crate::formats`].
 //!
 //! Exit codes: 0 success; 2 bad input (arguments, files, meshes, surfaces,
@@ -10,6 +10,8 @@
 mod adapt;
 mod input;
 mod quality;
+mod render;
+mod repro;
 mod serve;
 
 use std::ffi::OsString;
@@ -41,6 +43,36 @@ pub enum Command {
     Surfaces,
     /// Run the HTTP service with its job workers.
     Serve(crate::config::ServeConfig),
+    /// Draw a mesh on a surface as PNG or SVG.
+    Render(RenderArgs),
+    /// Reproduce the paper's tables and figures.
+    #[command(subcommand)]
+    Repro(repro::ReproCommand),
+}
+
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// Built-in surface name, @surface.json, or an inline JSON surface definition.
+    #[arg(long, value_name = "NAME|@surface.json")]
+    pub surface: String,
+    /// The mesh (JSON mesh format, .glb or .gltf).
+    #[arg(value_name = "MESH.json|MESH.glb|MESH.gltf")]
+    pub mesh: PathBuf,
+    /// Output picture: .png or .svg.
+    #[arg(short = 'o', long = "output", value_name = "OUT.png|OUT.svg")]
+    pub output: PathBuf,
+    /// parameter: cells in (u, v); surface: 3-D view of the cells on the surface.
+    #[arg(long, value_name = "parameter|surface", default_value = "surface")]
+    pub view: String,
+    /// quality: mean deviation from orthogonality per cell; curvature: Gaussian curvature.
+    #[arg(long, value_name = "quality|curvature", default_value = "quality")]
+    pub color: String,
+    /// Picture size WIDTHxHEIGHT, each side 64 to 4096.
+    #[arg(long, value_name = "WxH", default_value = "800x600")]
+    pub size: String,
+    /// Caption label before the quality numbers.
+    #[arg(long, value_name = "TEXT")]
+    pub title: Option<String>,
 }
 
 /// Where the input mesh comes from.
@@ -247,6 +279,8 @@ where
         Command::Adapt(args) => adapt::run_adapt(&args),
         Command::Quality(args) => quality::run_quality(&args),
         Command::Serve(config) => serve::run_serve(&config),
+        Command::Render(args) => render::run_render(&args),
+        Command::Repro(cmd) => repro::run_repro(&cmd),
         Command::Surfaces => {
             let list = crate::solver::surface::catalog();
             println!(
