@@ -432,6 +432,79 @@ paths:
         '503':
           $ref: '#/components/responses/ServiceUnavailableStore'
 
+  /v1/jobs/{id}/preview.png:
+    parameters:
+      - $ref: '#/components/parameters/JobId'
+    get:
+      operationId: getJobPreview
+      tags: [jobs]
+      summary: A PNG picture of a job's adapted or initial mesh
+      description: |
+        The adapted mesh of a succeeded job (`mesh=adapted`, the default) or
+        the input mesh of any stored job (`mesh=initial`), drawn in the
+        parameter domain (`view=parameter`: the cells in (u, v) with their
+        edges) or on the surface (`view=surface`: an orthographic 3-D view,
+        hidden cells removed by depth order). Cells are coloured by their
+        mean deviation from orthogonality (`color=quality`, blue 0° to red
+        45° and more) or by Gaussian curvature (`color=curvature`, blue to
+        red, symmetric about 0), with a colour bar; a caption gives the
+        mesh's mean and standard deviation and its folded cells.
+
+        The query (422) is checked before the job (404, 409).
+      parameters:
+        - name: view
+          in: query
+          required: false
+          description: Where the mesh is drawn.
+          schema:
+            type: string
+            enum: [parameter, surface]
+            default: surface
+        - name: color
+          in: query
+          required: false
+          description: What the cell colours show.
+          schema:
+            type: string
+            enum: [quality, curvature]
+            default: quality
+        - name: size
+          in: query
+          required: false
+          description: The picture's width and height in pixels, `WIDTHxHEIGHT`, each 64 to 4096.
+          schema:
+            type: string
+            pattern: '^[0-9]+[xX][0-9]+$'
+            default: 800x600
+        - name: mesh
+          in: query
+          required: false
+          description: The adapted mesh (only for a succeeded job) or the job's input mesh.
+          schema:
+            type: string
+            enum: [adapted, initial]
+            default: adapted
+      responses:
+        '200':
+          description: The picture.
+          content:
+            image/png:
+              schema:
+                type: string
+                format: binary
+        '400':
+          $ref: '#/components/responses/BadRequestPath'
+        '404':
+          $ref: '#/components/responses/NotFound'
+        '409':
+          $ref: '#/components/responses/Conflict'
+        '422':
+          $ref: '#/components/responses/UnprocessableQuery'
+        '500':
+          $ref: '#/components/responses/InternalError'
+        '503':
+          $ref: '#/components/responses/ServiceUnavailableStore'
+
   /v1/quality:
     post:
       operationId: assessQuality
@@ -694,8 +767,9 @@ components:
                   required: [field]
     Conflict:
       description: |
-        The job has no result or report: it is still `queued` or `running`
-        (`not-finished`), or it `failed` or was `cancelled` (`no-result`).
+        The job has no result, report or adapted-mesh preview: it is still
+        `queued` or `running` (`not-finished`), or it `failed` or was
+        `cancelled` (`no-result`).
       content:
         application/problem+json:
           schema:
@@ -796,9 +870,9 @@ components:
                     const: 422
     UnprocessableQuery:
       description: |
-        A bad query string (`invalid-query`): `field` is `status`, `limit` or
-        `format` for a bad value, `query` for an unknown parameter or a value
-        of the wrong type.
+        A bad query string (`invalid-query`): `field` is `status`, `limit`,
+        `format`, `view`, `color`, `size` or `mesh` for a bad value, `query`
+        for an unknown parameter or a value of the wrong type.
       content:
         application/problem+json:
           schema:
@@ -813,7 +887,7 @@ components:
                   status:
                     const: 422
                   field:
-                    enum: [query, status, limit, format]
+                    enum: [query, status, limit, format, view, color, size, mesh]
     InternalError:
       description: The store failed, a stored job could not be read back or converted, or a task stopped unexpectedly.
       content:

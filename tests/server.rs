@@ -544,3 +544,79 @@ async fn listing_events_quality_surfaces_and_metrics() {
     assert!(r.headers().contains_key("x-request-id"));
     s.stop().await;
 }
+
+/// `GET /v1/jobs/{id}/preview.png`: PNG pictures of the adapted and the
+/// initial mesh; problems for an unknown job, a bad query and an adapted
+/// mesh that is not there yet.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn preview_png_of_a_job() {
+    let s = Server::start(|_| {}).await;
+    let id = s.submit(&corkscrew_job("21x11", 20, "iterations")).await;
+    assert_eq!(s.finished(&id).await["status"], "succeeded");
+    let get = |query: String| {
+        let url = s.url(&format!("/v1/jobs/{id}/preview.png{query}"));
+        let client = s.client.clone();
+        async move { client.get(url).send().await.unwrap() }
+    };
+    for (query, size) in [
+        (String::new(), (800, 600)),
+        (
+            "?view=parameter&color=curvature&size=300x200".into(),
+            (300, 200),
+        ),
+        (
+            "?mesh=initial&view=surface&color=quality&size=256x256".into(),
+            (256, 256),
+        ),
+    ] {
+        let r = get(query.clone()).await;
+        assert_eq!(r.status(), 200, "{query}");
+        assert_eq!(r.headers()["content-type"], "image/png");
+        let png = r.bytes().await.unwrap();
+        let pm = tiny_skia::Pixmap::decode_png(&png).expect("a PNG");
+        assert_eq!((pm.width(), pm.height()), size, "{query}");
+        let colours: std::collections::BTreeSet<_> = pm
+            .pixels()
+            .iter()
+            .map(|p| (p.red() >> 3, p.green() >> 3, p.blue() >> 3))
+            .collect();
+        assert!(colours.len() > 20, "{query}: {} colours", colours.len());
+    }
+    for (query, field) in [
+        ("?view=side", "view"),
+        ("?color=rainbow", "color"),
+        ("?size=5000x100", "size"),
+        ("?size=big", "size"),
+        ("?mesh=final", "mesh"),
+        ("?zoom=2", "query"),
+    ] {
+        let body = assert_problem(get(query.into()).await, 422, "").await;
+        assert_eq!(body["field"], field, "{query}");
+        assert_eq!(body["type"], "urn:beltrami:problem:invalid-query");
+    }
+    let r = s
+        .client
+        .get(s.url("/v1/jobs/no-such-job/preview.png"))
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 404, "no-such-job").await;
+
+    // a job still queued or running has an initial mesh but no adapted one yet
+    let slow = s.submit(&corkscrew_job("101x51", 5000, "iterations")).await;
+    let url = |q: &str| s.url(&format!("/v1/jobs/{slow}/preview.png{q}"));
+    let r = s.client.get(url("")).send().await.unwrap();
+    let body = assert_problem(r, 409, &slow).await;
+    assert_eq!(body["type"], "urn:beltrami:problem:not-finished");
+    let r = s.client.get(url("?mesh=initial")).send().await.unwrap();
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.headers()["content-type"], "image/png");
+    let r = s
+        .client
+        .delete(s.url(&format!("/v1/jobs/{slow}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 204);
+    s.stop().await;
+}

@@ -1,5 +1,5 @@
 //! `/v1/jobs`: submit, list, inspect, cancel and delete jobs; results,
-//! reports and progress events.
+//! reports, progress events and PNG previews.
 
 use std::convert::Infallible;
 use std::time::Duration;
@@ -32,6 +32,7 @@ pub fn router() -> Router<AppState> {
         .route("/v1/jobs/{id}/result", get(result))
         .route("/v1/jobs/{id}/report", get(report))
         .route("/v1/jobs/{id}/events", get(events))
+        .route("/v1/jobs/{id}/preview.png", get(preview))
 }
 
 /// RFC 3339 time of a millisecond timestamp.
@@ -436,6 +437,100 @@ async fn report(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Re
         header::CONTENT_TYPE,
         HeaderValue::from_static("application/json"),
     );
+    Ok(res)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PreviewParams {
+    view: Option<String>,
+    color: Option<String>,
+    size: Option<String>,
+    mesh: Option<String>,
+}
+
+/// Which mesh of a job a preview shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum PreviewMesh {
+    Initial,
+    Adapted,
+}
+
+/// `GET /v1/jobs/{id}/preview.png`: a PNG of the job's adapted mesh (a
+/// succeeded job) or of its input mesh (`mesh=initial`, any stored job),
+/// drawn by [`crate::render`]. The query (422) is checked before the job
+/// (404, 409). Rendering runs on a blocking thread.
+async fn preview(
+    State(state): State<AppState>,
+    JobId(id): JobId,
+    query: Result<Query<PreviewParams>, axum::extract::rejection::QueryRejection>,
+) -> ApiResult<Response> {
+    use crate::render::{self, ColorBy, Options, Size, View};
+    let Query(q) = query.map_err(|e| ApiError::invalid("invalid-query", "query", e.body_text()))?;
+    let bad = |field: &str, e: render::RenderError| ApiError::invalid("invalid-query", field, e);
+    let view = match q.view.as_deref() {
+        None => View::Surface,
+        Some(v) => v.parse().map_err(|e| bad("view", e))?,
+    };
+    let color = match q.color.as_deref() {
+        None => ColorBy::Quality,
+        Some(c) => c.parse().map_err(|e| bad("color", e))?,
+    };
+    let size = match q.size.as_deref() {
+        None => render::DEFAULT_SIZE,
+        Some(s) => s.parse::<Size>().map_err(|e| bad("size", e))?,
+    };
+    let which = match q.mesh.as_deref() {
+        None | Some("adapted") => PreviewMesh::Adapted,
+        Some("initial") => PreviewMesh::Initial,
+        Some(other) => {
+            return Err(ApiError::invalid(
+                "invalid-query",
+                "mesh",
+                format!("unknown mesh '{other}' (initial, adapted)"),
+            ));
+        }
+    };
+    let job = find(&state, &id).await?;
+    let bytes = match which {
+        PreviewMesh::Initial => state
+            .store
+            .input(&id)
+            .await?
+            .ok_or_else(|| ApiError::job_not_found(&id))?,
+        PreviewMesh::Adapted => {
+            if job.status != JobStatus::Succeeded {
+                return Err(not_finished(&job));
+            }
+            state
+                .store
+                .result(&id)
+                .await?
+                .ok_or_else(|| not_finished(&job))?
+        }
+    };
+    let spec: JobSpec = serde_json::from_value(job.spec.clone()).map_err(ApiError::internal)?;
+    let png = tokio::task::spawn_blocking(move || -> ApiResult<Vec<u8>> {
+        let surface = spec.surface.build().map_err(ApiError::internal)?;
+        let mut mesh = json_mesh::decode(&bytes).map_err(ApiError::internal)?;
+        mesh.validate(&surface.domain())
+            .map_err(ApiError::internal)?;
+        let opts = Options {
+            view,
+            color,
+            size: Some(size),
+            label: match which {
+                PreviewMesh::Initial => "INITIAL".into(),
+                PreviewMesh::Adapted => "ADAPTED".into(),
+            },
+        };
+        render::render_png(&mesh, surface.as_ref(), &opts).map_err(ApiError::internal)
+    })
+    .await
+    .map_err(ApiError::internal)??;
+    let mut res = png.into_response();
+    res.headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static("image/png"));
     Ok(res)
 }
 

@@ -43,6 +43,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("GET", "/v1/jobs/{id}/result"),
     ("GET", "/v1/jobs/{id}/report"),
     ("GET", "/v1/jobs/{id}/events"),
+    ("GET", "/v1/jobs/{id}/preview.png"),
     ("POST", "/v1/quality"),
     ("GET", "/v1/surfaces"),
     ("GET", "/healthz"),
