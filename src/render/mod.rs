@@ -16,7 +16,9 @@
 //!   more are red), so that pictures of different meshes compare;
 //! - `curvature`: the mean over the cell's nodes of the Gaussian curvature
 //!   K = (LN − M²)/(EG − F²) (see [`crate::solver::metric::gaussian_curvature`]),
-//!   on a blue → red scale symmetric about 0, ±max |K| of the mesh.
+//!   on a blue → red scale symmetric about 0 from −max |K| to max |K| of the
+//!   mesh, by the square root of |K| (so that moderate curvature shows beside
+//!   a peak).
 //!
 //! A picture is made of one or more panels side by side ([`Panel`]), each
 //! with a caption (its label and the mesh's mean/std deviation and folded
@@ -308,12 +310,36 @@ pub fn caption(label: &str, q: &QualitySummary) -> String {
     }
 }
 
-/// The cell values to colour by, and the scale (lo, hi) with its tick values.
-fn cell_values(p: &Panel, per_cell: &[quality::CellQuality]) -> (Vec<f64>, f64, f64, Vec<f64>) {
+/// How a value maps to a position on the colour scale, [0, 1].
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Scale {
+    /// lo → 0, hi → 1.
+    Linear { lo: f64, hi: f64 },
+    /// −m → 0, 0 → ½, m → 1, by the square root of |value| / m: Gaussian
+    /// curvature is often large at a few points only (the monkey saddle's
+    /// centre), and a linear scale would show the rest as 0.
+    SignedSqrt { m: f64 },
+}
+
+impl Scale {
+    fn position(&self, v: f64) -> f64 {
+        match *self {
+            Scale::Linear { lo, hi } => (v - lo) / (hi - lo),
+            Scale::SignedSqrt { m } => 0.5 + 0.5 * v.signum() * (v.abs() / m).sqrt(),
+        }
+    }
+}
+
+/// The cell values to colour by, their scale and its tick values.
+fn cell_values(p: &Panel, per_cell: &[quality::CellQuality]) -> (Vec<f64>, Scale, Vec<f64>) {
     match p.color {
         ColorBy::Quality => {
             let v = per_cell.iter().map(|c| c.mean_deviation_deg).collect();
-            (v, 0.0, QUALITY_SCALE_MAX_DEG, vec![0.0, 15.0, 30.0, 45.0])
+            let scale = Scale::Linear {
+                lo: 0.0,
+                hi: QUALITY_SCALE_MAX_DEG,
+            };
+            (v, scale, vec![0.0, 15.0, 30.0, 45.0])
         }
         ColorBy::Curvature => {
             let k = gaussian_curvature_at_nodes(p.surface, &p.mesh.uv);
@@ -331,7 +357,11 @@ fn cell_values(p: &Panel, per_cell: &[quality::CellQuality]) -> (Vec<f64>, f64, 
                 .filter(|x| x.is_finite())
                 .fold(0.0f64, |m, x| m.max(x.abs()));
             let m = if m > 1e-12 { m } else { 1.0 };
-            (v, -m, m, vec![-m, -m / 2.0, 0.0, m / 2.0, m])
+            (
+                v,
+                Scale::SignedSqrt { m },
+                vec![-m, -m / 4.0, 0.0, m / 4.0, m],
+            )
         }
     }
 }
@@ -371,8 +401,8 @@ fn draw_panel(scene: &mut Scene, frame: Frame, p: &Panel) -> Result<(), RenderEr
         h: (frame.h - head).max(1.0),
     }
     .inset(8.0);
-    let (values, lo, hi, ticks) = cell_values(p, &per_cell);
-    let colour = |v: f64| colour_map((v - lo) / (hi - lo));
+    let (values, scale, ticks) = cell_values(p, &per_cell);
+    let colour = |v: f64| colour_map(scale.position(v));
     // average cell size on screen decides the edge width
     let cell_px = (plot.w * plot.h / p.mesh.cells.len() as f64).sqrt();
     let edge_w = (0.07 * cell_px).clamp(0.3, 1.2);
@@ -405,8 +435,7 @@ fn draw_panel(scene: &mut Scene, frame: Frame, p: &Panel) -> Result<(), RenderEr
             w: bar_w,
             h: plot.h * 0.8,
         },
-        lo,
-        hi,
+        scale,
         &ticks,
         p.color,
         s,
@@ -520,8 +549,7 @@ fn draw_surface(
 fn draw_colour_bar(
     scene: &mut Scene,
     bar: Frame,
-    lo: f64,
-    hi: f64,
+    scale: Scale,
     ticks: &[f64],
     color: ColorBy,
     s: f64,
@@ -554,7 +582,8 @@ fn draw_colour_bar(
     };
     scene.text(bar.x, bar.y - 7.0 * s - 4.0 * s - 6.0, s, heading);
     for &t in ticks {
-        let y = bar.y + bar.h * (1.0 - (t - lo) / (hi - lo));
+        let at = scale.position(t);
+        let y = bar.y + bar.h * (1.0 - at);
         scene.shapes.push(Shape::Rect {
             x: bar.x + bw,
             y: y - 0.5,
@@ -563,7 +592,7 @@ fn draw_colour_bar(
             fill: EDGE,
         });
         let mut label = label_number(t);
-        if color == ColorBy::Quality && t >= hi {
+        if color == ColorBy::Quality && at >= 1.0 {
             label.push('+');
         }
         scene.text(bar.x + bw + 6.0, y - 3.5 * s, s, label);
