@@ -1351,7 +1351,7 @@ components:
 
     Links:
       type: object
-      required: [self, result, report, events, cancel]
+      required: [self, result, report, events, cancel, preview]
       additionalProperties: false
       properties:
         self:
@@ -1369,6 +1369,9 @@ components:
         events:
           type: string
           pattern: '^/v1/jobs/[^/]+/events$'
+        preview:
+          type: string
+          pattern: '^/v1/jobs/[^/]+/preview\.png$'
 
     JobAccepted:
       description: A job just queued.

@@ -552,7 +552,12 @@ async fn listing_events_quality_surfaces_and_metrics() {
 async fn preview_png_of_a_job() {
     let s = Server::start(|_| {}).await;
     let id = s.submit(&corkscrew_job("21x11", 20, "iterations")).await;
-    assert_eq!(s.finished(&id).await["status"], "succeeded");
+    let job = s.finished(&id).await;
+    assert_eq!(job["status"], "succeeded");
+    assert_eq!(
+        job["links"]["preview"],
+        format!("/v1/jobs/{id}/preview.png")
+    );
     let get = |query: String| {
         let url = s.url(&format!("/v1/jobs/{id}/preview.png{query}"));
         let client = s.client.clone();

@@ -86,6 +86,7 @@ impl JobView {
                 "report": format!("{base}/report"),
                 "events": format!("{base}/events"),
                 "cancel": format!("{base}/cancel"),
+                "preview": format!("{base}/preview.png"),
             }),
         }
     }
