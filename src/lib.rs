@@ -10,4 +10,6 @@ pub mod config;
 pub mod formats;
 pub mod http;
 pub mod jobs;
+pub mod render;
+pub mod repro;
 pub mod solver;
