@@ -463,7 +463,7 @@ mod tests {
     use super::*;
     use crate::solver::mesh::Topology;
     use crate::solver::surface::{Builtin, Domain};
-    use crate::solver::target_metric::reference_positions;
+    use crate::solver::target_metric::{Seams, reference_positions};
 
     fn grid(nu: usize, nv: usize, d: Domain, tri: bool) -> Mesh {
         let mut uv = vec![];
@@ -612,7 +612,13 @@ mod tests {
         }
         let topo = Topology::build(&mesh).unwrap();
         let mut reference = vec![];
-        reference_positions(TargetMetric::Coarse, &mesh.uv, &topo, &mut reference);
+        reference_positions(
+            TargetMetric::Coarse,
+            &mesh.uv,
+            &topo,
+            &Seams::none(mesh.uv.len()),
+            &mut reference,
+        );
         let p = ElementParams {
             c: -0.001,
             ..params(TargetMetric::CoarseQuadratic)

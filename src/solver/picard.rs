@@ -42,7 +42,7 @@ use super::boundary::{Constraints, LinearStats, ReducedSystem};
 use super::mesh::{Mesh, Topology, is_folded};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
-use super::target_metric::reference_positions;
+use super::target_metric::{Seams, reference_positions};
 use super::{Adapted, Params, PhaseSeconds, Report, SolveError, SolverStats};
 
 /// How many times a step that folds a cell is halved before the run stops.
@@ -184,6 +184,7 @@ pub(super) fn run(
         &domain,
         surface.periodic(),
     );
+    let seams = Seams::from_twins(&constraints.twin, &mesh.uv);
     let mut asm = Assembly::new(mesh, params.quadrature);
     let mut systems = if constraints.same_for_both() {
         vec![ReducedSystem::new(
@@ -244,7 +245,7 @@ pub(super) fn run(
     };
 
     for it in 1..=params.max_iterations {
-        reference_positions(params.metric, &cur, &topology, &mut reference);
+        reference_positions(params.metric, &cur, &topology, &seams, &mut reference);
         lap(&mut phases.target_metric);
         asm.assemble(&mesh.cells, &cur, &reference, surface, &eparams)?;
         lap(&mut phases.assembly);
@@ -486,6 +487,33 @@ mod tests {
     }
 
     /// `best` returns the iterate with the lowest mean deviation it saw.
+    /// The seam u = 0 = 2π of the corrugated surface is interior on the
+    /// surface: the cells beside it adapt like the others (with seam nodes
+    /// kept as boundary nodes of the coarse-grained metric they distorted to
+    /// 29° here and the mean got worse).
+    #[test]
+    fn cells_beside_a_periodic_seam_are_not_distorted() {
+        let mesh = generate::structured(&Builtin::Corrugated.domain(), 25, 13).unwrap();
+        let p = params(0.2, BoundaryCondition::Sliding, StopRule::Iterations, 100);
+        let a = adapt(
+            &mesh,
+            &Builtin::Corrugated,
+            &p,
+            Parallelism::Threads(2),
+            &mut NoProgress,
+        )
+        .unwrap();
+        let (initial, last) = (&a.report.initial, &a.report.final_quality);
+        assert_eq!(last.folded_cells, 0);
+        assert!(
+            last.mean_deviation_deg < initial.mean_deviation_deg,
+            "{} → {}",
+            initial.mean_deviation_deg,
+            last.mean_deviation_deg
+        );
+        assert!(last.max_deviation_deg < 15.0, "{}", last.max_deviation_deg);
+    }
+
     #[test]
     fn best_rule_returns_the_best_iterate() {
         let d = Builtin::Corkscrew.domain();

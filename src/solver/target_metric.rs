@@ -67,15 +67,67 @@ impl TargetMetric {
     }
 }
 
-/// The reference-element vertex positions for every node.
+/// The pairs of nodes that are one point of the surface across a periodic
+/// seam (u = u0 ~ u1, or v = v0 ~ v1): on the surface such a node is an
+/// interior node, whose neighbours lie on both sides of the seam.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Seams {
+    /// `partner[i]`: the node across the seam (i itself when there is none).
+    partner: Vec<usize>,
+    /// What to add to the partner side's (u, v) to bring it to node i's side
+    /// (± the period in the seam's direction).
+    shift: Vec<[f64; 2]>,
+}
+
+impl Seams {
+    /// No seams (a surface without periodic directions, or fixed boundaries).
+    pub fn none(n: usize) -> Seams {
+        Seams {
+            partner: (0..n).collect(),
+            shift: vec![[0.0; 2]; n],
+        }
+    }
+
+    /// The pairs of the boundary constraints' shared unknowns: `twin[c][i] = t`
+    /// (t ≠ i) ties coordinate c of i to t's across a seam in the other
+    /// direction 1 − c.
+    pub fn from_twins(twin: &[Vec<usize>; 2], uv: &[[f64; 2]]) -> Seams {
+        let mut seams = Seams::none(uv.len());
+        for (tied, twins) in twin.iter().enumerate() {
+            let dir = 1 - tied;
+            for (i, &t) in twins.iter().enumerate() {
+                if t != i {
+                    seams.partner[i] = t;
+                    seams.partner[t] = i;
+                    seams.shift[i][dir] = uv[i][dir] - uv[t][dir];
+                    seams.shift[t][dir] = uv[t][dir] - uv[i][dir];
+                }
+            }
+        }
+        seams
+    }
+
+    fn partner(&self, i: usize) -> Option<usize> {
+        let t = self.partner[i];
+        (t != i).then_some(t)
+    }
+}
+
+/// The reference-element vertex positions for every node (the coarse-grained
+/// target metric of Section 3: each reference vertex is the unweighted mean of
+/// the node's edge-connected neighbours).
 ///
 /// `euclidean`: the current positions. `coarse`: the unweighted mean of the
 /// edge-connected neighbours; nodes on the mesh boundary (and nodes of no
-/// cell) keep their own positions.
+/// cell) keep their own positions, except a node on a periodic seam
+/// ([`Seams`]), whose neighbours on the far side are counted too (shifted by
+/// the period; the far side's own seam nodes are the near side's again and
+/// count once).
 pub fn reference_positions(
     metric: TargetMetric,
     uv: &[[f64; 2]],
     topology: &Topology,
+    seams: &Seams,
     out: &mut Vec<[f64; 2]>,
 ) {
     use rayon::prelude::*;
@@ -86,7 +138,8 @@ pub fn reference_positions(
     }
     out.par_extend((0..uv.len()).into_par_iter().map(|i| {
         let nb = topology.neighbours_of(i);
-        if topology.on_boundary[i] || nb.is_empty() {
+        let partner = seams.partner(i);
+        if nb.is_empty() || (topology.on_boundary[i] && partner.is_none()) {
             return uv[i];
         }
         let mut s = [0.0, 0.0];
@@ -94,7 +147,18 @@ pub fn reference_positions(
             s[0] += uv[j][0];
             s[1] += uv[j][1];
         }
-        let k = nb.len() as f64;
+        let mut k = nb.len();
+        if let Some(t) = partner {
+            let shift = seams.shift[i];
+            for &j in topology.neighbours_of(t) {
+                if seams.partner(j).is_none() {
+                    s[0] += uv[j][0] + shift[0];
+                    s[1] += uv[j][1] + shift[1];
+                    k += 1;
+                }
+            }
+        }
+        let k = k as f64;
         [s[0] / k, s[1] / k]
     }));
 }
@@ -237,10 +301,58 @@ mod tests {
         let mesh = Mesh::new(uv.clone(), cells);
         let topo = Topology::build(&mesh).unwrap();
         let mut out = vec![];
-        reference_positions(TargetMetric::Coarse, &uv, &topo, &mut out);
+        reference_positions(TargetMetric::Coarse, &uv, &topo, &Seams::none(9), &mut out);
         assert_eq!(out[4], [1.0, 1.0]);
         assert_eq!(out[0], uv[0]);
-        reference_positions(TargetMetric::Euclidean, &uv, &topo, &mut out);
+        reference_positions(
+            TargetMetric::Euclidean,
+            &uv,
+            &topo,
+            &Seams::none(9),
+            &mut out,
+        );
         assert_eq!(out, uv);
+    }
+
+    /// A node on a periodic seam averages its neighbours on both sides; the
+    /// same node without the seam is a boundary node and keeps its place.
+    #[test]
+    fn seam_nodes_average_across_the_seam() {
+        // 3 × 3 nodes on [0, 2]², periodic in u with period 2: column i = 2
+        // is column i = 0 again.
+        let id = |i: usize, j: usize| i * 3 + j;
+        let mut uv: Vec<[f64; 2]> = (0..9).map(|k| [(k / 3) as f64, (k % 3) as f64]).collect();
+        uv[id(1, 1)] = [1.0, 1.2];
+        let mut cells = vec![];
+        for i in 0..2 {
+            for j in 0..2 {
+                cells.push(Cell::Quad([
+                    id(i, j),
+                    id(i + 1, j),
+                    id(i + 1, j + 1),
+                    id(i, j + 1),
+                ]));
+            }
+        }
+        let mesh = Mesh::new(uv.clone(), cells);
+        let topo = Topology::build(&mesh).unwrap();
+        let mut twin_v: Vec<usize> = (0..9).collect();
+        for j in 0..3 {
+            twin_v[id(2, j)] = id(0, j);
+        }
+        let seams = Seams::from_twins(&[(0..9).collect(), twin_v], &uv);
+        let mut out = vec![];
+        reference_positions(TargetMetric::Coarse, &uv, &topo, &seams, &mut out);
+        // node (0, 1): (0, 0), (0, 2), (1, 1.2) on its side; (1, 1.2) − (2, 0) across.
+        let r = out[id(0, 1)];
+        assert!(r[0].abs() < 1e-15 && (r[1] - 1.1).abs() < 1e-15, "{r:?}");
+        // its partner sees the same neighbours from the other side
+        let r = out[id(2, 1)];
+        assert!(
+            (r[0] - 2.0).abs() < 1e-15 && (r[1] - 1.1).abs() < 1e-15,
+            "{r:?}"
+        );
+        reference_positions(TargetMetric::Coarse, &uv, &topo, &Seams::none(9), &mut out);
+        assert_eq!(out[id(0, 1)], uv[id(0, 1)]);
     }
 }
