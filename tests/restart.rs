@@ -7,17 +7,46 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
+mod common;
+use common::{Backing, Store};
+
 struct Service {
     child: Child,
     base: String,
 }
 
+/// A `#[test]` of each test body, one per store.
+macro_rules! on_both_stores {
+    ($($name:ident),* $(,)?) => {
+        mod sqlite {
+            $(
+                #[test]
+                fn $name() {
+                    super::$name(super::Store::Sqlite);
+                }
+            )*
+        }
+        mod postgres {
+            $(
+                #[test]
+                fn $name() {
+                    super::$name(super::Store::Postgres);
+                }
+            )*
+        }
+    };
+}
+
 /// Starts `beltrami serve` on a free port and reads the address from its
 /// JSON log line "beltrami is serving".
-fn start(data: &std::path::Path) -> Service {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_beltrami"))
+fn start(data: &std::path::Path, backing: &Backing) -> Service {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_beltrami"));
+    command.arg("serve");
+    if let Some(url) = backing.store_url() {
+        command.arg("--store").arg(url);
+    }
+    let mut child = command
         .args([
-            "serve",
             "--addr",
             "127.0.0.1:0",
             "--workers",
@@ -104,11 +133,11 @@ fn wait(s: &Service, id: &str, timeout: Duration, done: impl Fn(&Value) -> bool)
     }
 }
 
-#[test]
-fn kill_9_loses_no_accepted_job() {
+fn kill_9_loses_no_accepted_job(store: Store) {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    let mut a = start(&data);
+    let backing = Backing::new(store);
+    let mut a = start(&data, &backing);
     let long = submit(&a, "41x21", 10_000);
     let waiting = [submit(&a, "11x6", 30), submit(&a, "11x6", 40)];
     wait(&a, &long, Duration::from_secs(60), |j| {
@@ -117,7 +146,7 @@ fn kill_9_loses_no_accepted_job() {
     a.child.kill().unwrap(); // SIGKILL
     a.child.wait().unwrap();
 
-    let mut b = start(&data);
+    let mut b = start(&data, &backing);
     // the job that was running is queued again and runs first; cancel it once
     // it has restarted so the test does not wait for 10 000 iterations
     let j = wait(&b, &long, Duration::from_secs(60), |j| {
@@ -144,18 +173,18 @@ fn kill_9_loses_no_accepted_job() {
     b.child.wait().unwrap();
 }
 
-#[test]
-fn kill_9_then_restart_finishes_the_running_job() {
+fn kill_9_then_restart_finishes_the_running_job(store: Store) {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    let mut a = start(&data);
+    let backing = Backing::new(store);
+    let mut a = start(&data, &backing);
     let id = submit(&a, "41x21", 400);
     wait(&a, &id, Duration::from_secs(60), |j| {
         j["status"] == "running"
     });
     a.child.kill().unwrap();
     a.child.wait().unwrap();
-    let mut b = start(&data);
+    let mut b = start(&data, &backing);
     let j = wait(&b, &id, Duration::from_secs(300), |j| {
         j["status"] == "succeeded"
     });
@@ -165,11 +194,11 @@ fn kill_9_then_restart_finishes_the_running_job() {
     b.child.wait().unwrap();
 }
 
-#[test]
-fn sigterm_hands_the_running_job_back_and_exits() {
+fn sigterm_hands_the_running_job_back_and_exits(store: Store) {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("data");
-    let mut a = start(&data);
+    let backing = Backing::new(store);
+    let mut a = start(&data, &backing);
     let id = submit(&a, "41x21", 10_000);
     wait(&a, &id, Duration::from_secs(60), |j| {
         j["status"] == "running"
@@ -198,7 +227,7 @@ fn sigterm_hands_the_running_job_back_and_exits() {
     };
     assert!(status.success(), "{status:?}");
     drop(events);
-    let mut b = start(&data);
+    let mut b = start(&data, &backing);
     let j = job(&b, &id);
     assert!(j["status"] == "queued" || j["status"] == "running", "{j}");
     let r = client()
@@ -209,3 +238,9 @@ fn sigterm_hands_the_running_job_back_and_exits() {
     b.child.kill().unwrap();
     b.child.wait().unwrap();
 }
+
+on_both_stores!(
+    kill_9_loses_no_accepted_job,
+    kill_9_then_restart_finishes_the_running_job,
+    sigterm_hands_the_running_job_back_and_exits,
+);

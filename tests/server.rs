@@ -6,8 +6,33 @@ use std::time::{Duration, Instant};
 use beltrami::config::ServeConfig;
 use beltrami::http::launch_with_tcp_listener;
 use serde_json::{Value, json};
+
+mod common;
+use common::{Backing, Store};
 use tokio::net::TcpListener;
 use tokio::sync::oneshot;
+
+/// `#[tokio::test]`s of each test body, one per store.
+macro_rules! on_both_stores {
+    ($($name:ident),* $(,)?) => {
+        mod sqlite {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn $name() {
+                    super::$name(super::Store::Sqlite).await;
+                }
+            )*
+        }
+        mod postgres {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn $name() {
+                    super::$name(super::Store::Postgres).await;
+                }
+            )*
+        }
+    };
+}
 
 struct Server {
     base: String,
@@ -15,14 +40,17 @@ struct Server {
     stop: Option<oneshot::Sender<()>>,
     handle: tokio::task::JoinHandle<Result<(), beltrami::http::ServeError>>,
     _dir: tempfile::TempDir,
+    _backing: Backing,
 }
 
 impl Server {
-    async fn start(tweak: impl FnOnce(&mut ServeConfig)) -> Server {
+    async fn start(store: Store, tweak: impl FnOnce(&mut ServeConfig)) -> Server {
         let dir = tempfile::tempdir().unwrap();
         let mut config = ServeConfig::with_data(dir.path().join("data"));
         config.workers = Some(1);
         config.solver_threads = Some(1);
+        let backing = Backing::new(store);
+        config.store = backing.store_url();
         tweak(&mut config);
         let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
         let addr = listener.local_addr().unwrap();
@@ -36,6 +64,7 @@ impl Server {
             stop: Some(tx),
             handle,
             _dir: dir,
+            _backing: backing,
         };
         // ready once /readyz answers
         let deadline = Instant::now() + Duration::from_secs(20);
@@ -141,9 +170,8 @@ async fn assert_problem(r: reqwest::Response, status: u16, needle: &str) -> Valu
     body
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn json_job_end_to_end_with_every_result_format() {
-    let s = Server::start(|_| {}).await;
+async fn json_job_end_to_end_with_every_result_format(store: Store) {
+    let s = Server::start(store, |_| {}).await;
     let id = s.submit(&corkscrew_job("21x11", 60, "iterations")).await;
     let job = s.finished(&id).await;
     assert_eq!(job["status"], "succeeded", "{job}");
@@ -243,9 +271,8 @@ async fn json_job_end_to_end_with_every_result_format() {
     s.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_running_then_delete() {
-    let s = Server::start(|_| {}).await;
+async fn cancel_running_then_delete(store: Store) {
+    let s = Server::start(store, |_| {}).await;
     let long = || corkscrew_job("101x51", 10_000, "iterations");
     let id = s.submit(&long()).await;
     s.wait_job(&id, Duration::from_secs(60), |j| j["status"] == "running")
@@ -308,9 +335,8 @@ async fn cancel_running_then_delete() {
     s.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn full_queue_answers_503_with_retry_after() {
-    let s = Server::start(|c| c.queue_capacity = 1).await;
+async fn full_queue_answers_503_with_retry_after(store: Store) {
+    let s = Server::start(store, |c| c.queue_capacity = 1).await;
     let running = s
         .submit(&corkscrew_job("101x51", 10_000, "iterations"))
         .await;
@@ -353,9 +379,8 @@ async fn full_queue_answers_503_with_retry_after() {
     s.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn bad_inputs_get_problems_and_the_server_stays_healthy() {
-    let s = Server::start(|c| c.limits.max_body_bytes = 64 * 1024).await;
+async fn bad_inputs_get_problems_and_the_server_stays_healthy(store: Store) {
+    let s = Server::start(store, |c| c.limits.max_body_bytes = 64 * 1024).await;
     let post_raw = |ct: &'static str, body: Vec<u8>| {
         let req = s
             .client
@@ -428,9 +453,8 @@ async fn bad_inputs_get_problems_and_the_server_stays_healthy() {
     s.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn listing_events_quality_surfaces_and_metrics() {
-    let s = Server::start(|_| {}).await;
+async fn listing_events_quality_surfaces_and_metrics(store: Store) {
+    let s = Server::start(store, |_| {}).await;
     let mut ids = vec![];
     for _ in 0..5 {
         ids.push(s.submit(&corkscrew_job("11x6", 20, "iterations")).await);
@@ -548,9 +572,8 @@ async fn listing_events_quality_surfaces_and_metrics() {
 /// `GET /v1/jobs/{id}/preview.png`: PNG pictures of the adapted and the
 /// initial mesh; problems for an unknown job, a bad query and an adapted
 /// mesh that is not there yet.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn preview_png_of_a_job() {
-    let s = Server::start(|_| {}).await;
+async fn preview_png_of_a_job(store: Store) {
+    let s = Server::start(store, |_| {}).await;
     let id = s.submit(&corkscrew_job("21x11", 20, "iterations")).await;
     let job = s.finished(&id).await;
     assert_eq!(job["status"], "succeeded");
@@ -625,3 +648,12 @@ async fn preview_png_of_a_job() {
     assert_eq!(r.status(), 204);
     s.stop().await;
 }
+
+on_both_stores!(
+    json_job_end_to_end_with_every_result_format,
+    cancel_running_then_delete,
+    full_queue_answers_503_with_retry_after,
+    bad_inputs_get_problems_and_the_server_stays_healthy,
+    listing_events_quality_surfaces_and_metrics,
+    preview_png_of_a_job,
+);
