@@ -1436,9 +1436,9 @@ components:
       additionalProperties: false
       properties:
         kind:
-          description: '`invalid_input` (the mesh or surface could not be used), `solver` (the solve broke down), `internal`.'
+          description: '`invalid_input` (the mesh or surface could not be used), `solver` (the solve broke down), `lease_expired` (its worker stopped renewing its lease on each of its attempts), `internal`.'
           type: string
-          enum: [invalid_input, solver, internal]
+          enum: [invalid_input, solver, lease_expired, internal]
         message:
           type: string
 

@@ -64,6 +64,14 @@ pub struct ServeConfig {
     /// Queued jobs at most; more submissions get 503 with Retry-After.
     #[arg(long, env = "BELTRAMI_QUEUE_CAPACITY", default_value_t = 1000)]
     pub queue_capacity: usize,
+    /// Seconds a running job's lease lasts; its worker renews it every third
+    /// of that, and a job whose lease runs out goes back to the queue.
+    #[arg(long, env = "BELTRAMI_LEASE_SECONDS", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=86_400))]
+    pub lease_seconds: u64,
+    /// Claims a job gets before an expired lease fails it instead of
+    /// queueing it again.
+    #[arg(long, env = "BELTRAMI_MAX_ATTEMPTS", default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_attempts: u32,
     #[command(flatten)]
     pub limits: Limits,
     /// Log format.
@@ -81,6 +89,8 @@ impl ServeConfig {
             workers: None,
             solver_threads: None,
             queue_capacity: 1000,
+            lease_seconds: 30,
+            max_attempts: 3,
             limits: Limits::default(),
             log_format: LogFormat::Plain,
         }
@@ -97,6 +107,10 @@ impl ServeConfig {
     pub fn threads_per_solve(&self) -> usize {
         self.solver_threads
             .unwrap_or_else(|| (Self::cores() / self.worker_count().max(1)).max(1))
+    }
+
+    pub fn lease(&self) -> std::time::Duration {
+        std::time::Duration::from_secs(self.lease_seconds)
     }
 
     /// The store URL: `--store`, or the SQLite file in the data folder.

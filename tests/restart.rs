@@ -55,6 +55,10 @@ fn start(data: &std::path::Path, backing: &Backing) -> Service {
             "1",
             "--log-format",
             "json",
+            // a killed service's jobs come back once their lease runs out
+            // (at once on SQLite, which only one process uses)
+            "--lease-seconds",
+            "2",
         ])
         .arg("--data")
         .arg(data)
@@ -147,10 +151,11 @@ fn kill_9_loses_no_accepted_job(store: Store) {
     a.child.wait().unwrap();
 
     let mut b = start(&data, &backing);
-    // the job that was running is queued again and runs first; cancel it once
-    // it has restarted so the test does not wait for 10 000 iterations
+    // the job that was running is queued again (on PostgreSQL once its lease
+    // has run out) and runs first; cancel it once it has restarted so the
+    // test does not wait for 10 000 iterations
     let j = wait(&b, &long, Duration::from_secs(60), |j| {
-        j["status"] == "running"
+        j["status"] == "running" && j["attempts"] == 2
     });
     assert_eq!(j["attempts"], 2, "{j}");
     let r = client()

@@ -27,7 +27,7 @@ use tracing::info;
 
 use crate::config::ServeConfig;
 use crate::jobs::store::{self, JobStore, StoreError};
-use crate::jobs::worker::{Running, WorkerContext, spawn_workers};
+use crate::jobs::worker::{Running, WorkerContext, spawn_lease_reaper, spawn_workers};
 use error::ApiError;
 use metrics::Metrics;
 
@@ -144,7 +144,9 @@ pub async fn launch_with_tcp_listener(
         running: state.running.clone(),
         threads_per_solve: state.config.threads_per_solve(),
         observer: metrics,
+        lease: state.config.lease(),
     };
+    spawn_lease_reaper(&ctx, state.config.max_attempts);
     let workers = spawn_workers(&ctx, state.config.worker_count());
     info!(
         addr = %listener.local_addr()?,

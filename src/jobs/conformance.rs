@@ -5,8 +5,12 @@
 use std::collections::HashSet;
 use std::future::Future;
 use std::sync::Arc;
+use std::time::Duration;
 
-use super::store::{CancelOutcome, JobError, JobStatus, JobStore, ListQuery, NewJob, StoreError};
+use super::store::{
+    CancelOutcome, Expired, JobError, JobStatus, JobStore, LEASE_EXPIRED, ListQuery, NewJob,
+    StoreError,
+};
 use crate::solver::IterationInfo;
 
 /// A database for one test. `open` may be called more than once: each call
@@ -24,6 +28,8 @@ macro_rules! store_conformance {
             cancelling_a_running_job_asks_its_worker, a_handed_back_job_runs_again,
             a_handed_back_job_with_a_cancel_request_ends_cancelled,
             running_jobs_go_back_to_the_queue_after_a_crash, the_queue_has_a_capacity,
+            a_worker_that_lost_its_lease_writes_nothing, heartbeats_keep_a_lease,
+            expired_leases_fail_a_job_after_its_attempts,
             the_list_pages_newest_first, delete_removes_jobs_and_their_data,
             counts_include_every_status);
         store_conformance!(@concurrent $backend;
@@ -45,6 +51,9 @@ macro_rules! store_conformance {
     )*};
 }
 pub(crate) use store_conformance;
+
+/// A lease no test outlives.
+const LEASE: Duration = Duration::from_secs(600);
 
 fn job(n: usize) -> NewJob {
     NewJob {
@@ -84,21 +93,26 @@ pub async fn a_job_runs_to_success(backend: &impl Backend) {
     assert_eq!(store.input(&queued.id).await.unwrap().unwrap(), b"mesh 1");
     assert_eq!(store.result(&queued.id).await.unwrap(), None);
 
-    let (running, input) = store.claim("w1").await.unwrap().unwrap();
+    let (running, input) = store.claim("w", LEASE).await.unwrap().unwrap();
     assert_eq!(running.id, queued.id);
     assert_eq!(input, b"mesh 1");
     assert_eq!(running.status, JobStatus::Running);
     assert_eq!(running.attempts, 1);
     assert!(running.started_at_ms.is_some());
-    assert!(store.claim("w2").await.unwrap().is_none());
+    assert!(store.claim("w2", LEASE).await.unwrap().is_none());
 
-    assert!(!store.progress(&queued.id, &info(3)).await.unwrap());
+    assert!(
+        !store
+            .progress(&queued.id, "w", Some(&info(3)), LEASE)
+            .await
+            .unwrap()
+    );
     let got = store.get(&queued.id).await.unwrap().unwrap();
     assert_eq!(got.progress, Some(info(3)));
 
     assert!(
         store
-            .complete(&queued.id, b"adapted", b"{\"ok\":true}")
+            .complete(&queued.id, "w", b"adapted", b"{\"ok\":true}")
             .await
             .unwrap()
     );
@@ -115,11 +129,17 @@ pub async fn a_job_runs_to_success(backend: &impl Backend) {
     assert_eq!(store.input(&queued.id).await.unwrap().unwrap(), b"mesh 1");
 
     // Finished: no second ending, no progress.
-    assert!(!store.complete(&queued.id, b"again", b"{}").await.unwrap());
+    assert!(
+        !store
+            .complete(&queued.id, "w", b"again", b"{}")
+            .await
+            .unwrap()
+    );
     assert!(
         !store
             .fail(
                 &queued.id,
+                "w",
                 &JobError {
                     kind: "x".into(),
                     message: "y".into()
@@ -128,17 +148,27 @@ pub async fn a_job_runs_to_success(backend: &impl Backend) {
             .await
             .unwrap()
     );
-    assert!(!store.finish_cancelled(&queued.id).await.unwrap());
-    assert!(!store.requeue(&queued.id).await.unwrap());
-    assert!(store.progress(&queued.id, &info(4)).await.unwrap());
+    assert!(!store.finish_cancelled(&queued.id, "w").await.unwrap());
+    assert!(!store.requeue(&queued.id, "w").await.unwrap());
+    assert!(
+        store
+            .progress(&queued.id, "w", Some(&info(4)), LEASE)
+            .await
+            .unwrap()
+    );
     assert_eq!(store.get(&queued.id).await.unwrap().unwrap(), done);
     assert_eq!(store.result(&queued.id).await.unwrap().unwrap(), b"adapted");
 
     // Unknown ids.
     assert_eq!(store.get("nope").await.unwrap(), None);
     assert_eq!(store.input("nope").await.unwrap(), None);
-    assert!(!store.complete("nope", b"", b"").await.unwrap());
-    assert!(store.progress("nope", &info(1)).await.unwrap());
+    assert!(!store.complete("nope", "w", b"", b"").await.unwrap());
+    assert!(
+        store
+            .progress("nope", "w", Some(&info(1)), LEASE)
+            .await
+            .unwrap()
+    );
     assert_eq!(store.cancel("nope").await.unwrap(), CancelOutcome::NotFound);
 }
 
@@ -150,17 +180,17 @@ pub async fn a_job_fails(backend: &impl Backend) {
         kind: "solver".into(),
         message: "folded cells".into(),
     };
-    assert!(!store.fail(&id, &error).await.unwrap());
+    assert!(!store.fail(&id, "w", &error).await.unwrap());
     assert_eq!(status(&*store, &id).await, JobStatus::Queued);
 
-    store.claim("w").await.unwrap().unwrap();
-    assert!(store.fail(&id, &error).await.unwrap());
+    store.claim("w", LEASE).await.unwrap().unwrap();
+    assert!(store.fail(&id, "w", &error).await.unwrap());
     let failed = store.get(&id).await.unwrap().unwrap();
     assert_eq!(failed.status, JobStatus::Failed);
     assert_eq!(failed.error, Some(error));
     assert!(failed.finished_at_ms.is_some());
     assert_eq!(store.result(&id).await.unwrap(), None);
-    assert!(!store.complete(&id, b"late", b"{}").await.unwrap());
+    assert!(!store.complete(&id, "w", b"late", b"{}").await.unwrap());
     assert_eq!(status(&*store, &id).await, JobStatus::Failed);
     assert!(matches!(store.cancel(&id).await.unwrap(), CancelOutcome::Finished(j) if j == failed));
 }
@@ -173,7 +203,7 @@ pub async fn cancelling_a_queued_job_ends_it(backend: &impl Backend) {
     };
     assert_eq!(cancelled.status, JobStatus::Cancelled);
     assert!(cancelled.finished_at_ms.is_some());
-    assert!(store.claim("w").await.unwrap().is_none());
+    assert!(store.claim("w", LEASE).await.unwrap().is_none());
     assert_eq!(
         store.cancel(&id).await.unwrap(),
         CancelOutcome::Finished(cancelled)
@@ -183,8 +213,13 @@ pub async fn cancelling_a_queued_job_ends_it(backend: &impl Backend) {
 pub async fn cancelling_a_running_job_asks_its_worker(backend: &impl Backend) {
     let store = backend.open().await;
     let id = store.enqueue(job(1), 10).await.unwrap().id;
-    store.claim("w").await.unwrap().unwrap();
-    assert!(!store.progress(&id, &info(1)).await.unwrap());
+    store.claim("w", LEASE).await.unwrap().unwrap();
+    assert!(
+        !store
+            .progress(&id, "w", Some(&info(1)), LEASE)
+            .await
+            .unwrap()
+    );
 
     let CancelOutcome::Requested(requested) = store.cancel(&id).await.unwrap() else {
         panic!("expected Requested");
@@ -197,39 +232,47 @@ pub async fn cancelling_a_running_job_asks_its_worker(backend: &impl Backend) {
         CancelOutcome::Requested(_)
     ));
 
-    assert!(store.progress(&id, &info(2)).await.unwrap());
-    assert!(store.finish_cancelled(&id).await.unwrap());
+    assert!(
+        store
+            .progress(&id, "w", Some(&info(2)), LEASE)
+            .await
+            .unwrap()
+    );
+    assert!(store.finish_cancelled(&id, "w").await.unwrap());
     let cancelled = store.get(&id).await.unwrap().unwrap();
     assert_eq!(cancelled.status, JobStatus::Cancelled);
     assert!(cancelled.finished_at_ms.is_some());
     assert_eq!(cancelled.progress, Some(info(2)));
 
     // A late result does not overwrite the cancellation.
-    assert!(!store.complete(&id, b"late", b"{}").await.unwrap());
+    assert!(!store.complete(&id, "w", b"late", b"{}").await.unwrap());
     assert_eq!(store.get(&id).await.unwrap().unwrap(), cancelled);
     assert_eq!(store.result(&id).await.unwrap(), None);
-    assert!(!store.finish_cancelled(&id).await.unwrap());
+    assert!(!store.finish_cancelled(&id, "w").await.unwrap());
 }
 
 pub async fn a_handed_back_job_runs_again(backend: &impl Backend) {
     let store = backend.open().await;
     let first = store.enqueue(job(1), 10).await.unwrap().id;
     let second = store.enqueue(job(2), 10).await.unwrap().id;
-    let (claimed, _) = store.claim("w1").await.unwrap().unwrap();
+    let (claimed, _) = store.claim("w", LEASE).await.unwrap().unwrap();
     assert_eq!(claimed.id, first);
-    store.progress(&first, &info(5)).await.unwrap();
+    store
+        .progress(&first, "w", Some(&info(5)), LEASE)
+        .await
+        .unwrap();
 
-    assert!(store.requeue(&first).await.unwrap());
+    assert!(store.requeue(&first, "w").await.unwrap());
     let requeued = store.get(&first).await.unwrap().unwrap();
     assert_eq!(requeued.status, JobStatus::Queued);
     assert_eq!(requeued.started_at_ms, None);
     assert_eq!(requeued.progress, None);
     assert_eq!(requeued.attempts, 1);
-    assert!(!store.requeue(&first).await.unwrap());
-    assert!(!store.requeue(&second).await.unwrap());
+    assert!(!store.requeue(&first, "w").await.unwrap());
+    assert!(!store.requeue(&second, "w").await.unwrap());
 
     // It keeps its place at the head of the queue.
-    let (again, input) = store.claim("w2").await.unwrap().unwrap();
+    let (again, input) = store.claim("w2", LEASE).await.unwrap().unwrap();
     assert_eq!(again.id, first);
     assert_eq!(again.attempts, 2);
     assert_eq!(input, b"mesh 1");
@@ -238,11 +281,11 @@ pub async fn a_handed_back_job_runs_again(backend: &impl Backend) {
 pub async fn a_handed_back_job_with_a_cancel_request_ends_cancelled(backend: &impl Backend) {
     let store = backend.open().await;
     let id = store.enqueue(job(1), 10).await.unwrap().id;
-    store.claim("w").await.unwrap().unwrap();
+    store.claim("w", LEASE).await.unwrap().unwrap();
     store.cancel(&id).await.unwrap();
-    assert!(store.requeue(&id).await.unwrap());
+    assert!(store.requeue(&id, "w").await.unwrap());
     assert_eq!(status(&*store, &id).await, JobStatus::Cancelled);
-    assert!(store.claim("w").await.unwrap().is_none());
+    assert!(store.claim("w", LEASE).await.unwrap().is_none());
 }
 
 pub async fn running_jobs_go_back_to_the_queue_after_a_crash(backend: &impl Backend) {
@@ -252,14 +295,20 @@ pub async fn running_jobs_go_back_to_the_queue_after_a_crash(backend: &impl Back
         let b = store.enqueue(job(2), 10).await.unwrap().id;
         let c = store.enqueue(job(3), 10).await.unwrap().id;
         let d = store.enqueue(job(4), 10).await.unwrap().id;
-        store.claim("w1").await.unwrap().unwrap();
-        store.claim("w2").await.unwrap().unwrap();
-        store.claim("w3").await.unwrap().unwrap();
-        store.progress(&a, &info(2)).await.unwrap();
+        // The leases of a process that died have run out by the time the
+        // next one starts (a shared store takes back only those).
+        store.claim("w", Duration::ZERO).await.unwrap().unwrap();
+        store.claim("w2", Duration::ZERO).await.unwrap().unwrap();
+        store.claim("w", Duration::ZERO).await.unwrap().unwrap();
+        store
+            .progress(&a, "w", Some(&info(2)), Duration::ZERO)
+            .await
+            .unwrap();
         store.cancel(&c).await.unwrap();
         // The process dies: the store is dropped without closing it.
         (a, b, c, d)
     };
+    tokio::time::sleep(Duration::from_millis(5)).await;
     let store = backend.open().await;
     assert_eq!(status(&*store, &a).await, JobStatus::Running);
     assert_eq!(status(&*store, &b).await, JobStatus::Running);
@@ -280,7 +329,7 @@ pub async fn running_jobs_go_back_to_the_queue_after_a_crash(backend: &impl Back
 
     // The queue order is the enqueue order.
     let mut order = Vec::new();
-    while let Some((job, input)) = store.claim("w").await.unwrap() {
+    while let Some((job, input)) = store.claim("w", LEASE).await.unwrap() {
         assert_eq!(store.input(&job.id).await.unwrap().unwrap(), input);
         order.push(job.id);
     }
@@ -314,13 +363,13 @@ pub async fn the_queue_has_a_capacity(backend: &impl Backend) {
     );
 
     // Running, cancelled and finished jobs do not count.
-    store.claim("w").await.unwrap().unwrap();
+    store.claim("w", LEASE).await.unwrap().unwrap();
     store.enqueue(job(4), 3).await.unwrap();
     assert!(store.enqueue(job(5), 3).await.is_err());
     store.cancel(&ids[1]).await.unwrap();
     store.enqueue(job(6), 3).await.unwrap();
     assert!(store.enqueue(job(7), 3).await.is_err());
-    store.complete(&ids[0], b"r", b"{}").await.unwrap();
+    store.complete(&ids[0], "w", b"r", b"{}").await.unwrap();
     assert!(store.enqueue(job(8), 3).await.is_err());
     assert!(matches!(
         store.enqueue(job(9), 0).await,
@@ -361,7 +410,7 @@ pub async fn concurrent_claims_never_share_a_job(backend: &impl Backend) {
             tokio::spawn(async move {
                 let worker = format!("w{t}");
                 let mut mine = Vec::new();
-                while let Some((job, input)) = store.claim(&worker).await.unwrap() {
+                while let Some((job, input)) = store.claim(&worker, LEASE).await.unwrap() {
                     assert_eq!(job.status, JobStatus::Running);
                     assert_eq!(job.attempts, 1);
                     assert_eq!(input, format!("mesh {}", job.spec["n"]).into_bytes());
@@ -392,12 +441,13 @@ pub async fn the_list_pages_newest_first(backend: &impl Backend) {
     }
     // Jobs 0..5 run; 0 and 1 finish.
     for _ in 0..5 {
-        store.claim("w").await.unwrap().unwrap();
+        store.claim("w", LEASE).await.unwrap().unwrap();
     }
-    store.complete(&ids[0], b"r", b"{}").await.unwrap();
+    store.complete(&ids[0], "w", b"r", b"{}").await.unwrap();
     store
         .fail(
             &ids[1],
+            "w",
             &JobError {
                 kind: "solver".into(),
                 message: "m".into(),
@@ -509,14 +559,19 @@ pub async fn delete_removes_jobs_and_their_data(backend: &impl Backend) {
     let done = store.enqueue(job(1), 10).await.unwrap().id;
     let running = store.enqueue(job(2), 10).await.unwrap().id;
     let queued = store.enqueue(job(3), 10).await.unwrap().id;
-    store.claim("w").await.unwrap().unwrap();
-    store.claim("w").await.unwrap().unwrap();
-    store.complete(&done, b"r", b"{}").await.unwrap();
+    store.claim("w", LEASE).await.unwrap().unwrap();
+    store.claim("w", LEASE).await.unwrap().unwrap();
+    store.complete(&done, "w", b"r", b"{}").await.unwrap();
 
     // a running job's worker is told to stop, and its result is not written
     assert!(store.delete(&running).await.unwrap());
-    assert!(store.progress(&running, &info(1)).await.unwrap());
-    assert!(!store.complete(&running, b"r", b"{}").await.unwrap());
+    assert!(
+        store
+            .progress(&running, "w", Some(&info(1)), LEASE)
+            .await
+            .unwrap()
+    );
+    assert!(!store.complete(&running, "w", b"r", b"{}").await.unwrap());
     assert_eq!(store.get(&running).await.unwrap(), None);
     assert_eq!(status(&*store, &queued).await, JobStatus::Queued);
 
@@ -572,12 +627,13 @@ pub async fn counts_include_every_status(backend: &impl Backend) {
         ids.push(store.enqueue(job(n), 10).await.unwrap().id);
     }
     for _ in 0..4 {
-        store.claim("w").await.unwrap().unwrap();
+        store.claim("w", LEASE).await.unwrap().unwrap();
     }
-    store.complete(&ids[0], b"r", b"{}").await.unwrap();
+    store.complete(&ids[0], "w", b"r", b"{}").await.unwrap();
     store
         .fail(
             &ids[1],
+            "w",
             &JobError {
                 kind: "k".into(),
                 message: "m".into(),
@@ -596,4 +652,128 @@ pub async fn counts_include_every_status(backend: &impl Backend) {
             (JobStatus::Cancelled, 1),
         ]
     );
+}
+
+/// Lets every lease taken with `Duration::ZERO` run out.
+async fn let_zero_leases_expire() {
+    tokio::time::sleep(Duration::from_millis(5)).await;
+}
+
+pub async fn a_worker_that_lost_its_lease_writes_nothing(backend: &impl Backend) {
+    let store = backend.open().await;
+    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    store.claim("a", Duration::ZERO).await.unwrap().unwrap();
+    let_zero_leases_expire().await;
+    let expired = store.requeue_expired(3).await.unwrap();
+    assert_eq!(
+        expired,
+        Expired {
+            requeued: 1,
+            failed: 0
+        }
+    );
+    assert_eq!(status(&*store, &id).await, JobStatus::Queued);
+    let (again, _) = store.claim("b", LEASE).await.unwrap().unwrap();
+    assert_eq!((again.id.as_str(), again.attempts), (id.as_str(), 2));
+
+    // a's heartbeat tells it to stop, and nothing it sends is recorded
+    assert!(
+        store
+            .progress(&id, "a", Some(&info(7)), LEASE)
+            .await
+            .unwrap()
+    );
+    assert!(!store.complete(&id, "a", b"a's", b"{}").await.unwrap());
+    let error = JobError {
+        kind: "solver".into(),
+        message: "a".into(),
+    };
+    assert!(!store.fail(&id, "a", &error).await.unwrap());
+    assert!(!store.finish_cancelled(&id, "a").await.unwrap());
+    assert!(!store.requeue(&id, "a").await.unwrap());
+    let job = store.get(&id).await.unwrap().unwrap();
+    assert_eq!((job.status, job.progress), (JobStatus::Running, None));
+
+    // b owns it
+    assert!(
+        !store
+            .progress(&id, "b", Some(&info(3)), LEASE)
+            .await
+            .unwrap()
+    );
+    assert!(store.complete(&id, "b", b"b's", b"{}").await.unwrap());
+    assert_eq!(store.result(&id).await.unwrap().unwrap(), b"b's");
+    assert_eq!(store.requeue_expired(3).await.unwrap(), Expired::default());
+}
+
+pub async fn heartbeats_keep_a_lease(backend: &impl Backend) {
+    let store = backend.open().await;
+    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    store.claim("w", Duration::ZERO).await.unwrap().unwrap();
+    // a heartbeat without progress renews the lease and keeps the progress
+    assert!(
+        !store
+            .progress(&id, "w", Some(&info(2)), LEASE)
+            .await
+            .unwrap()
+    );
+    assert!(!store.progress(&id, "w", None, LEASE).await.unwrap());
+    let_zero_leases_expire().await;
+    assert_eq!(store.requeue_expired(3).await.unwrap(), Expired::default());
+    let job = store.get(&id).await.unwrap().unwrap();
+    assert_eq!(
+        (job.status, job.progress),
+        (JobStatus::Running, Some(info(2)))
+    );
+    // once it stops beating, the lease runs out
+    assert!(
+        !store
+            .progress(&id, "w", None, Duration::ZERO)
+            .await
+            .unwrap()
+    );
+    let_zero_leases_expire().await;
+    assert_eq!(store.requeue_expired(3).await.unwrap().requeued, 1);
+}
+
+pub async fn expired_leases_fail_a_job_after_its_attempts(backend: &impl Backend) {
+    let store = backend.open().await;
+    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    let cancelled = store.enqueue(job(2), 10).await.unwrap().id;
+    for attempt in 1..=2 {
+        let (job, _) = store.claim("w", Duration::ZERO).await.unwrap().unwrap();
+        assert_eq!((job.id.as_str(), job.attempts), (id.as_str(), attempt));
+        let_zero_leases_expire().await;
+        let expired = store.requeue_expired(2).await.unwrap();
+        if attempt == 1 {
+            assert_eq!(
+                expired,
+                Expired {
+                    requeued: 1,
+                    failed: 0
+                }
+            );
+        } else {
+            assert_eq!(
+                expired,
+                Expired {
+                    requeued: 0,
+                    failed: 1
+                }
+            );
+        }
+    }
+    let failed = store.get(&id).await.unwrap().unwrap();
+    assert_eq!(failed.status, JobStatus::Failed);
+    let error = failed.error.unwrap();
+    assert_eq!(error.kind, LEASE_EXPIRED);
+    assert!(error.message.contains("2 attempts"), "{}", error.message);
+    assert!(failed.finished_at_ms.is_some());
+
+    // a job whose cancellation was asked for ends cancelled, not queued
+    store.claim("w", Duration::ZERO).await.unwrap().unwrap();
+    store.cancel(&cancelled).await.unwrap();
+    let_zero_leases_expire().await;
+    assert_eq!(store.requeue_expired(2).await.unwrap(), Expired::default());
+    assert_eq!(status(&*store, &cancelled).await, JobStatus::Cancelled);
 }

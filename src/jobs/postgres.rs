@@ -34,7 +34,8 @@ use sqlx::{PgPool, Postgres, Row, Transaction};
 
 use super::rows::{self, job_columns, now_ms};
 use super::store::{
-    CancelOutcome, JobError, JobPage, JobRecord, JobStatus, JobStore, ListQuery, NewJob, StoreError,
+    CancelOutcome, Expired, JobError, JobPage, JobRecord, JobStatus, JobStore, LEASE_EXPIRED,
+    ListQuery, NewJob, StoreError,
 };
 use crate::solver::IterationInfo;
 
@@ -51,6 +52,19 @@ const ACQUIRE_TIMEOUT: Duration = Duration::from_secs(10);
 /// The key of the advisory lock that serialises enqueues (the capacity check).
 /// Any constant works; this one spells "beltrami" in ASCII.
 const ENQUEUE_LOCK: i64 = 0x6265_6c74_7261_6d69;
+
+/// The `SET` list that hands a running job back: to `queued` (not started,
+/// no progress, no worker, attempts kept), or to `cancelled` when that was
+/// asked for. `$1` is now (ms).
+macro_rules! requeue_set {
+    () => {
+        "finished_at_ms = CASE WHEN cancel_requested THEN $1 ELSE NULL END, \
+         status = CASE WHEN cancel_requested THEN 'cancelled' ELSE 'queued' END, \
+         started_at_ms = CASE WHEN cancel_requested THEN started_at_ms ELSE NULL END, \
+         progress = CASE WHEN cancel_requested THEN progress ELSE NULL END, \
+         worker = NULL, lease_expires_at_ms = NULL"
+    };
+}
 
 /// Jobs in one PostgreSQL database.
 #[derive(Clone, Debug)]
@@ -206,18 +220,24 @@ impl JobStore for PostgresStore {
             .await
     }
 
-    async fn claim(&self, worker: &str) -> Result<Option<(JobRecord, Vec<u8>)>, StoreError> {
+    async fn claim(
+        &self,
+        worker: &str,
+        lease: Duration,
+    ) -> Result<Option<(JobRecord, Vec<u8>)>, StoreError> {
         let mut tx = self.begin().await?;
+        let now = now_ms();
         let row = sqlx::query(concat!(
             "UPDATE jobs SET status = 'running', started_at_ms = $1, attempts = attempts + 1, \
-             worker = $2, cancel_requested = FALSE \
+             worker = $2, cancel_requested = FALSE, lease_expires_at_ms = $3 \
              WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY seq LIMIT 1 \
                          FOR UPDATE SKIP LOCKED) \
              AND status = 'queued' RETURNING ",
             job_columns!()
         ))
-        .bind(now_ms())
+        .bind(now)
         .bind(worker)
+        .bind(rows::lease_end(now, lease))
         .fetch_optional(&mut *tx)
         .await
         .map_err(db)?;
@@ -242,31 +262,48 @@ impl JobStore for PostgresStore {
         Ok(Some((job, input)))
     }
 
-    /// Also true when the job is no longer running (or is gone), so that its
-    /// worker stops: nothing it finishes would be recorded.
-    async fn progress(&self, id: &str, progress: &IterationInfo) -> Result<bool, StoreError> {
-        let progress = serde_json::to_string(progress)
+    /// Also true when the job is no longer `worker`'s running job (or is
+    /// gone), so that its worker stops: nothing it finishes would be recorded.
+    async fn progress(
+        &self,
+        id: &str,
+        worker: &str,
+        progress: Option<&IterationInfo>,
+        lease: Duration,
+    ) -> Result<bool, StoreError> {
+        let progress = progress
+            .map(serde_json::to_string)
+            .transpose()
             .map_err(|e| StoreError::Backend(format!("cannot encode the progress: {e}")))?;
         let flag: Option<bool> = sqlx::query_scalar(
-            "UPDATE jobs SET progress = $1 WHERE id = $2 AND status = 'running' \
-             RETURNING cancel_requested",
+            "UPDATE jobs SET progress = COALESCE($1, progress), lease_expires_at_ms = $2 \
+             WHERE id = $3 AND status = 'running' AND worker = $4 RETURNING cancel_requested",
         )
         .bind(progress)
+        .bind(rows::lease_end(now_ms(), lease))
         .bind(id)
+        .bind(worker)
         .fetch_optional(&self.pool)
         .await
         .map_err(db)?;
         Ok(flag.unwrap_or(true))
     }
 
-    async fn complete(&self, id: &str, result: &[u8], report: &[u8]) -> Result<bool, StoreError> {
+    async fn complete(
+        &self,
+        id: &str,
+        worker: &str,
+        result: &[u8],
+        report: &[u8],
+    ) -> Result<bool, StoreError> {
         let mut tx = self.begin().await?;
         let done = sqlx::query(
-            "UPDATE jobs SET status = 'succeeded', finished_at_ms = $1 \
-             WHERE id = $2 AND status = 'running'",
+            "UPDATE jobs SET status = 'succeeded', finished_at_ms = $1, lease_expires_at_ms = NULL \
+             WHERE id = $2 AND status = 'running' AND worker = $3",
         )
         .bind(now_ms())
         .bind(id)
+        .bind(worker)
         .execute(&mut *tx)
         .await
         .map_err(db)?;
@@ -285,15 +322,17 @@ impl JobStore for PostgresStore {
         Ok(true)
     }
 
-    async fn fail(&self, id: &str, error: &JobError) -> Result<bool, StoreError> {
+    async fn fail(&self, id: &str, worker: &str, error: &JobError) -> Result<bool, StoreError> {
         let done = sqlx::query(
             "UPDATE jobs SET status = 'failed', finished_at_ms = $1, error_kind = $2, \
-             error_message = $3 WHERE id = $4 AND status = 'running'",
+             error_message = $3, lease_expires_at_ms = NULL \
+             WHERE id = $4 AND status = 'running' AND worker = $5",
         )
         .bind(now_ms())
         .bind(&error.kind)
         .bind(&error.message)
         .bind(id)
+        .bind(worker)
         .execute(&self.pool)
         .await
         .map_err(db)?;
@@ -349,13 +388,14 @@ impl JobStore for PostgresStore {
         Ok(outcome)
     }
 
-    async fn finish_cancelled(&self, id: &str) -> Result<bool, StoreError> {
+    async fn finish_cancelled(&self, id: &str, worker: &str) -> Result<bool, StoreError> {
         let done = sqlx::query(
-            "UPDATE jobs SET status = 'cancelled', finished_at_ms = $1 \
-             WHERE id = $2 AND status = 'running'",
+            "UPDATE jobs SET status = 'cancelled', finished_at_ms = $1, lease_expires_at_ms = NULL \
+             WHERE id = $2 AND status = 'running' AND worker = $3",
         )
         .bind(now_ms())
         .bind(id)
+        .bind(worker)
         .execute(&self.pool)
         .await
         .map_err(db)?;
@@ -365,48 +405,67 @@ impl JobStore for PostgresStore {
     /// Back to `queued` (not started, no progress, attempts kept), unless a
     /// cancellation was requested while it ran: then the job ends `cancelled`.
     /// True in both cases.
-    async fn requeue(&self, id: &str) -> Result<bool, StoreError> {
-        let done = sqlx::query(
-            "UPDATE jobs SET \
-               status = CASE WHEN cancel_requested THEN 'cancelled' ELSE 'queued' END, \
-               finished_at_ms = CASE WHEN cancel_requested THEN $1 ELSE NULL END, \
-               started_at_ms = CASE WHEN cancel_requested THEN started_at_ms ELSE NULL END, \
-               progress = CASE WHEN cancel_requested THEN progress ELSE NULL END, \
-               worker = NULL \
-             WHERE id = $2 AND status = 'running'",
-        )
+    async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError> {
+        let done = sqlx::query(concat!(
+            "UPDATE jobs SET ",
+            requeue_set!(),
+            " WHERE id = $2 AND status = 'running' AND worker = $3"
+        ))
         .bind(now_ms())
         .bind(id)
+        .bind(worker)
         .execute(&self.pool)
         .await
         .map_err(db)?;
         Ok(done.rows_affected() > 0)
     }
 
-    /// Like [`JobStore::requeue`] for every running job. Returns how many
-    /// went back to the queue.
-    ///
-    /// Only for a store that one service process uses: with several, a
-    /// process starting would take back the jobs the others are running.
+    /// Several processes share a PostgreSQL store, and on one's start the
+    /// others may be running jobs: only expired leases are taken back (with
+    /// no limit on attempts: the jobs of a crashed process are not its fault).
     async fn requeue_running(&self) -> Result<u64, StoreError> {
+        Ok(self.requeue_expired(u32::MAX).await?.requeued)
+    }
+
+    async fn requeue_expired(&self, max_attempts: u32) -> Result<Expired, StoreError> {
+        let now = now_ms();
         let mut tx = self.begin().await?;
-        sqlx::query(
-            "UPDATE jobs SET status = 'cancelled', finished_at_ms = $1 \
-             WHERE status = 'running' AND cancel_requested",
+        let failed = sqlx::query(
+            "UPDATE jobs SET status = 'failed', finished_at_ms = $1, error_kind = $2, \
+             error_message = 'its worker stopped renewing its lease on each of its ' || attempts \
+             || ' attempts', lease_expires_at_ms = NULL \
+             WHERE status = 'running' AND lease_expires_at_ms < $1 AND NOT cancel_requested \
+             AND attempts >= $3",
         )
-        .bind(now_ms())
+        .bind(now)
+        .bind(LEASE_EXPIRED)
+        .bind(i64::from(max_attempts))
         .execute(&mut *tx)
         .await
         .map_err(db)?;
         let requeued = sqlx::query(
             "UPDATE jobs SET status = 'queued', started_at_ms = NULL, progress = NULL, \
-             worker = NULL WHERE status = 'running'",
+             worker = NULL, lease_expires_at_ms = NULL \
+             WHERE status = 'running' AND lease_expires_at_ms < $1 AND NOT cancel_requested",
         )
+        .bind(now)
+        .execute(&mut *tx)
+        .await
+        .map_err(db)?;
+        sqlx::query(
+            "UPDATE jobs SET status = 'cancelled', finished_at_ms = $1, worker = NULL, \
+             lease_expires_at_ms = NULL \
+             WHERE status = 'running' AND lease_expires_at_ms < $1 AND cancel_requested",
+        )
+        .bind(now)
         .execute(&mut *tx)
         .await
         .map_err(db)?;
         tx.commit().await.map_err(db)?;
-        Ok(requeued.rows_affected())
+        Ok(Expired {
+            requeued: requeued.rows_affected(),
+            failed: failed.rows_affected(),
+        })
     }
 
     /// True when the job was deleted (with its input, result and report),
@@ -572,7 +631,11 @@ mod tests {
             )
             .await
             .unwrap();
-        let (job, input) = second.claim("w").await.unwrap().unwrap();
+        let (job, input) = second
+            .claim("w", Duration::from_secs(60))
+            .await
+            .unwrap()
+            .unwrap();
         assert_eq!(input, [0, 159, 146, 150, 255], "bytea keeps any bytes");
         assert_eq!(job.attempts, 1);
         let schema: String = sqlx::query_scalar(

@@ -128,3 +128,8 @@ pub(super) fn status_counts(
     }
     Ok(counts)
 }
+
+/// When a lease of `lease` taken at `now_ms` runs out (ms since the epoch).
+pub(super) fn lease_end(now_ms: i64, lease: std::time::Duration) -> i64 {
+    now_ms.saturating_add(i64::try_from(lease.as_millis()).unwrap_or(i64::MAX))
+}

@@ -19,7 +19,8 @@ use sqlx::{Row, Sqlite, SqlitePool, Transaction};
 
 use super::rows::{self, job_columns, now_ms};
 use super::store::{
-    CancelOutcome, JobError, JobPage, JobRecord, JobStatus, JobStore, ListQuery, NewJob, StoreError,
+    CancelOutcome, Expired, JobError, JobPage, JobRecord, JobStatus, JobStore, LEASE_EXPIRED,
+    ListQuery, NewJob, StoreError,
 };
 use crate::solver::IterationInfo;
 
@@ -35,6 +36,19 @@ const POOL_SIZE: u32 = 4;
 
 /// How long a caller waits for a free connection.
 const ACQUIRE_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// The `SET` list that hands a running job back: to `queued` (not started,
+/// no progress, no worker, attempts kept), or to `cancelled` when that was
+/// asked for. Binds one parameter: now (ms).
+macro_rules! requeue_set {
+    () => {
+        "finished_at_ms = CASE WHEN cancel_requested THEN ?1 ELSE NULL END, \
+         status = CASE WHEN cancel_requested THEN 'cancelled' ELSE 'queued' END, \
+         started_at_ms = CASE WHEN cancel_requested THEN started_at_ms ELSE NULL END, \
+         progress = CASE WHEN cancel_requested THEN progress ELSE NULL END, \
+         worker = NULL, lease_expires_at_ms = NULL"
+    };
+}
 
 /// Jobs in one SQLite database.
 #[derive(Clone, Debug)]
@@ -242,17 +256,23 @@ impl JobStore for SqliteStore {
             .await
     }
 
-    async fn claim(&self, worker: &str) -> Result<Option<(JobRecord, Vec<u8>)>, StoreError> {
+    async fn claim(
+        &self,
+        worker: &str,
+        lease: Duration,
+    ) -> Result<Option<(JobRecord, Vec<u8>)>, StoreError> {
         let mut tx = self.write().await?;
+        let now = now_ms();
         let row = sqlx::query(concat!(
             "UPDATE jobs SET status = 'running', started_at_ms = ?, attempts = attempts + 1, \
-             worker = ?, cancel_requested = 0 \
+             worker = ?, cancel_requested = 0, lease_expires_at_ms = ? \
              WHERE id = (SELECT id FROM jobs WHERE status = 'queued' ORDER BY seq LIMIT 1) \
              AND status = 'queued' RETURNING ",
             job_columns!()
         ))
-        .bind(now_ms())
+        .bind(now)
         .bind(worker)
+        .bind(rows::lease_end(now, lease))
         .fetch_optional(&mut *tx)
         .await
         .map_err(db)?;
@@ -277,31 +297,48 @@ impl JobStore for SqliteStore {
         Ok(Some((job, input)))
     }
 
-    /// Also true when the job is no longer running (or is gone), so that its
-    /// worker stops: nothing it finishes would be recorded.
-    async fn progress(&self, id: &str, progress: &IterationInfo) -> Result<bool, StoreError> {
-        let progress = serde_json::to_string(progress)
+    /// Also true when the job is no longer `worker`'s running job (or is
+    /// gone), so that its worker stops: nothing it finishes would be recorded.
+    async fn progress(
+        &self,
+        id: &str,
+        worker: &str,
+        progress: Option<&IterationInfo>,
+        lease: Duration,
+    ) -> Result<bool, StoreError> {
+        let progress = progress
+            .map(serde_json::to_string)
+            .transpose()
             .map_err(|e| StoreError::Backend(format!("cannot encode the progress: {e}")))?;
         let flag: Option<bool> = sqlx::query_scalar(
-            "UPDATE jobs SET progress = ? WHERE id = ? AND status = 'running' \
-             RETURNING cancel_requested",
+            "UPDATE jobs SET progress = COALESCE(?, progress), lease_expires_at_ms = ? \
+             WHERE id = ? AND status = 'running' AND worker = ? RETURNING cancel_requested",
         )
         .bind(progress)
+        .bind(rows::lease_end(now_ms(), lease))
         .bind(id)
+        .bind(worker)
         .fetch_optional(&self.pool)
         .await
         .map_err(db)?;
         Ok(flag.unwrap_or(true))
     }
 
-    async fn complete(&self, id: &str, result: &[u8], report: &[u8]) -> Result<bool, StoreError> {
+    async fn complete(
+        &self,
+        id: &str,
+        worker: &str,
+        result: &[u8],
+        report: &[u8],
+    ) -> Result<bool, StoreError> {
         let mut tx = self.write().await?;
         let done = sqlx::query(
-            "UPDATE jobs SET status = 'succeeded', finished_at_ms = ? \
-             WHERE id = ? AND status = 'running'",
+            "UPDATE jobs SET status = 'succeeded', finished_at_ms = ?, lease_expires_at_ms = NULL \
+             WHERE id = ? AND status = 'running' AND worker = ?",
         )
         .bind(now_ms())
         .bind(id)
+        .bind(worker)
         .execute(&mut *tx)
         .await
         .map_err(db)?;
@@ -320,15 +357,17 @@ impl JobStore for SqliteStore {
         Ok(true)
     }
 
-    async fn fail(&self, id: &str, error: &JobError) -> Result<bool, StoreError> {
+    async fn fail(&self, id: &str, worker: &str, error: &JobError) -> Result<bool, StoreError> {
         let done = sqlx::query(
             "UPDATE jobs SET status = 'failed', finished_at_ms = ?, error_kind = ?, \
-             error_message = ? WHERE id = ? AND status = 'running'",
+             error_message = ?, lease_expires_at_ms = NULL \
+             WHERE id = ? AND status = 'running' AND worker = ?",
         )
         .bind(now_ms())
         .bind(&error.kind)
         .bind(&error.message)
         .bind(id)
+        .bind(worker)
         .execute(&self.pool)
         .await
         .map_err(db)?;
@@ -381,13 +420,14 @@ impl JobStore for SqliteStore {
         Ok(outcome)
     }
 
-    async fn finish_cancelled(&self, id: &str) -> Result<bool, StoreError> {
+    async fn finish_cancelled(&self, id: &str, worker: &str) -> Result<bool, StoreError> {
         let done = sqlx::query(
-            "UPDATE jobs SET status = 'cancelled', finished_at_ms = ? \
-             WHERE id = ? AND status = 'running'",
+            "UPDATE jobs SET status = 'cancelled', finished_at_ms = ?, lease_expires_at_ms = NULL \
+             WHERE id = ? AND status = 'running' AND worker = ?",
         )
         .bind(now_ms())
         .bind(id)
+        .bind(worker)
         .execute(&self.pool)
         .await
         .map_err(db)?;
@@ -397,51 +437,83 @@ impl JobStore for SqliteStore {
     /// Back to `queued` (not started, no progress, attempts kept), unless a
     /// cancellation was requested while it ran: then the job ends `cancelled`
     /// rather than running again. True in both cases.
-    async fn requeue(&self, id: &str) -> Result<bool, StoreError> {
-        let mut tx = self.write().await?;
-        let cancelled = sqlx::query(
-            "UPDATE jobs SET status = 'cancelled', finished_at_ms = ? \
-             WHERE id = ? AND status = 'running' AND cancel_requested = 1",
-        )
+    async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError> {
+        let done = sqlx::query(concat!(
+            "UPDATE jobs SET ",
+            requeue_set!(),
+            " WHERE id = ?2 AND status = 'running' AND worker = ?3"
+        ))
         .bind(now_ms())
         .bind(id)
-        .execute(&mut *tx)
+        .bind(worker)
+        .execute(&self.pool)
         .await
         .map_err(db)?;
-        let requeued = sqlx::query(
-            "UPDATE jobs SET status = 'queued', started_at_ms = NULL, progress = NULL, \
-             worker = NULL WHERE id = ? AND status = 'running'",
-        )
-        .bind(id)
-        .execute(&mut *tx)
-        .await
-        .map_err(db)?;
-        tx.commit().await.map_err(db)?;
-        Ok(cancelled.rows_affected() + requeued.rows_affected() > 0)
+        Ok(done.rows_affected() > 0)
     }
 
-    /// Like [`JobStore::requeue`] for every running job; a job whose
-    /// cancellation was requested ends `cancelled`. Returns how many jobs went
-    /// back to the queue.
+    /// Like [`JobStore::requeue`] for every running job: one process uses a
+    /// SQLite store, so on its start no job can still be running anywhere.
     async fn requeue_running(&self) -> Result<u64, StoreError> {
         let mut tx = self.write().await?;
-        sqlx::query(
-            "UPDATE jobs SET status = 'cancelled', finished_at_ms = ? \
-             WHERE status = 'running' AND cancel_requested = 1",
+        let requeued: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE status = 'running' AND NOT cancel_requested",
         )
+        .fetch_one(&mut *tx)
+        .await
+        .map_err(db)?;
+        sqlx::query(concat!(
+            "UPDATE jobs SET ",
+            requeue_set!(),
+            " WHERE status = 'running'"
+        ))
         .bind(now_ms())
         .execute(&mut *tx)
         .await
         .map_err(db)?;
-        let requeued = sqlx::query(
-            "UPDATE jobs SET status = 'queued', started_at_ms = NULL, progress = NULL, \
-             worker = NULL WHERE status = 'running'",
+        tx.commit().await.map_err(db)?;
+        Ok(u64::try_from(requeued).unwrap_or(0))
+    }
+
+    async fn requeue_expired(&self, max_attempts: u32) -> Result<Expired, StoreError> {
+        let now = now_ms();
+        let mut tx = self.write().await?;
+        let failed = sqlx::query(
+            "UPDATE jobs SET status = 'failed', finished_at_ms = ?, error_kind = ?, \
+             error_message = 'its worker stopped renewing its lease on each of its ' || attempts \
+             || ' attempts', lease_expires_at_ms = NULL \
+             WHERE status = 'running' AND lease_expires_at_ms < ? AND NOT cancel_requested \
+             AND attempts >= ?",
         )
+        .bind(now)
+        .bind(LEASE_EXPIRED)
+        .bind(now)
+        .bind(i64::from(max_attempts))
+        .execute(&mut *tx)
+        .await
+        .map_err(db)?;
+        let requeued: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE status = 'running' AND lease_expires_at_ms < ? \
+             AND NOT cancel_requested",
+        )
+        .bind(now)
+        .fetch_one(&mut *tx)
+        .await
+        .map_err(db)?;
+        sqlx::query(concat!(
+            "UPDATE jobs SET ",
+            requeue_set!(),
+            " WHERE status = 'running' AND lease_expires_at_ms < ?1"
+        ))
+        .bind(now)
         .execute(&mut *tx)
         .await
         .map_err(db)?;
         tx.commit().await.map_err(db)?;
-        Ok(requeued.rows_affected())
+        Ok(Expired {
+            requeued: u64::try_from(requeued).unwrap_or(0),
+            failed: failed.rows_affected(),
+        })
     }
 
     /// True when the job was deleted (with its input, result and report),
@@ -577,10 +649,11 @@ mod tests {
         let store = Arc::new(SqliteStore::open_in_memory().await.unwrap());
         let id = store.enqueue(job(1), 10).await.unwrap().id;
         let other = Arc::clone(&store);
-        let claimed = tokio::spawn(async move { other.claim("w").await.unwrap() })
-            .await
-            .unwrap()
-            .unwrap();
+        let claimed =
+            tokio::spawn(async move { other.claim("w", Duration::from_secs(60)).await.unwrap() })
+                .await
+                .unwrap()
+                .unwrap();
         assert_eq!(claimed.0.id, id);
         assert_eq!(
             store.get(&id).await.unwrap().unwrap().status,

@@ -10,6 +10,7 @@
 
 use std::path::Path;
 use std::sync::Arc;
+use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
@@ -129,6 +130,18 @@ pub enum CancelOutcome {
     NotFound,
 }
 
+/// What [`JobStore::requeue_expired`] did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Expired {
+    /// Back in the queue, for another attempt.
+    pub requeued: u64,
+    /// Failed: they had had their attempts.
+    pub failed: u64,
+}
+
+/// The error kind of a job that failed because its lease kept expiring.
+pub const LEASE_EXPIRED: &str = "lease_expired";
+
 /// A store failure.
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -155,26 +168,57 @@ pub trait JobStore: Send + Sync + 'static {
     async fn result(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError>;
     /// The report (JSON) of a succeeded job.
     async fn report(&self, id: &str) -> Result<Option<Vec<u8>>, StoreError>;
-    /// Moves the oldest queued job to `running` (attempts + 1, started now)
-    /// and returns it with its input; `None` when nothing is queued.
-    async fn claim(&self, worker: &str) -> Result<Option<(JobRecord, Vec<u8>)>, StoreError>;
-    /// Records a running job's progress; returns true when its worker should
-    /// stop: a cancellation was requested, or the job is no longer running.
-    async fn progress(&self, id: &str, progress: &IterationInfo) -> Result<bool, StoreError>;
-    /// running → succeeded with its result and report. False if it was not running.
-    async fn complete(&self, id: &str, result: &[u8], report: &[u8]) -> Result<bool, StoreError>;
-    /// running → failed. False if it was not running.
-    async fn fail(&self, id: &str, error: &JobError) -> Result<bool, StoreError>;
+    /// Moves the oldest queued job to `running` for `worker` (attempts + 1,
+    /// started now, its lease running for `lease`) and returns it with its
+    /// input; `None` when nothing is queued.
+    async fn claim(
+        &self,
+        worker: &str,
+        lease: Duration,
+    ) -> Result<Option<(JobRecord, Vec<u8>)>, StoreError>;
+    /// The heartbeat of `worker` running job `id`: renews its lease for
+    /// `lease` and records `progress` if given. Returns true when the worker
+    /// should stop: a cancellation was requested, or the job is no longer
+    /// running, or no longer `worker`'s (its lease expired and the job went
+    /// back to the queue, or it is gone).
+    async fn progress(
+        &self,
+        id: &str,
+        worker: &str,
+        progress: Option<&IterationInfo>,
+        lease: Duration,
+    ) -> Result<bool, StoreError>;
+    /// running → succeeded with its result and report. False if it was not
+    /// running or not `worker`'s: then nothing is written.
+    async fn complete(
+        &self,
+        id: &str,
+        worker: &str,
+        result: &[u8],
+        report: &[u8],
+    ) -> Result<bool, StoreError>;
+    /// running → failed. False if it was not running or not `worker`'s.
+    async fn fail(&self, id: &str, worker: &str, error: &JobError) -> Result<bool, StoreError>;
     /// Asks for a job's cancellation (see [`CancelOutcome`]).
     async fn cancel(&self, id: &str) -> Result<CancelOutcome, StoreError>;
-    /// running → cancelled, when a worker stopped on a request. False if it was not running.
-    async fn finish_cancelled(&self, id: &str) -> Result<bool, StoreError>;
-    /// running → queued: a worker hands a job back (shutdown). A job whose
-    /// cancellation was requested goes to cancelled instead. False if it was not running.
-    async fn requeue(&self, id: &str) -> Result<bool, StoreError>;
-    /// Every running job → queued (or cancelled, as in [`JobStore::requeue`]);
-    /// on start, after a crash. Returns how many went back to the queue.
+    /// running → cancelled, when `worker` stopped on a request. False if it
+    /// was not running or not `worker`'s.
+    async fn finish_cancelled(&self, id: &str, worker: &str) -> Result<bool, StoreError>;
+    /// running → queued: `worker` hands a job back (shutdown). A job whose
+    /// cancellation was requested goes to cancelled instead. False if it was
+    /// not running or not `worker`'s.
+    async fn requeue(&self, id: &str, worker: &str) -> Result<bool, StoreError>;
+    /// On start, after a crash: the running jobs this process may take back
+    /// go to queued (or cancelled, as in [`JobStore::requeue`]). For a store
+    /// only one process uses (SQLite) that is every running job; for a shared
+    /// one (PostgreSQL) only those whose lease has expired, as
+    /// [`JobStore::requeue_expired`] with no attempt limit. Returns how many
+    /// went back to the queue.
     async fn requeue_running(&self) -> Result<u64, StoreError>;
+    /// Running jobs whose lease has expired (their worker died, hung or was
+    /// cut off): back to queued, or failed once they have had `max_attempts`
+    /// claims, or cancelled when that was asked for.
+    async fn requeue_expired(&self, max_attempts: u32) -> Result<Expired, StoreError>;
     /// Deletes a job and its data, whatever its status; false if there is no
     /// such job. A worker running it learns at its next progress write (which
     /// answers "stop" for a job that is gone) and its result is never written.

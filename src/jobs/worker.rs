@@ -76,14 +76,48 @@ pub struct WorkerContext {
     pub running: Running,
     pub threads_per_solve: usize,
     pub observer: Arc<dyn JobObserver>,
+    /// How long a claim lasts unless renewed; renewed every third of it.
+    pub lease: Duration,
 }
 
 /// Starts `n` worker tasks.
+/// Starts the task that takes back jobs whose lease has expired (their worker,
+/// on this node or another sharing the store, died or lost the store): every
+/// half lease it queues them again, or fails those that have had
+/// `max_attempts` claims, and wakes this node's idle workers.
+pub fn spawn_lease_reaper(ctx: &WorkerContext, max_attempts: u32) -> JoinHandle<()> {
+    let ctx = ctx.clone();
+    tokio::spawn(async move {
+        let period = (ctx.lease / 2).max(Duration::from_millis(100));
+        loop {
+            tokio::select! {
+                _ = tokio::time::sleep(period) => {}
+                _ = ctx.shutdown.cancelled() => return,
+            }
+            match ctx.store.requeue_expired(max_attempts).await {
+                Ok(expired) if expired.requeued + expired.failed > 0 => {
+                    info!(
+                        requeued = expired.requeued,
+                        failed = expired.failed,
+                        "jobs whose lease expired were taken back"
+                    );
+                    ctx.wake.notify_waiters();
+                }
+                Ok(_) => {}
+                Err(e) => warn!(error = %e, "cannot take back expired leases"),
+            }
+        }
+    })
+}
+
 pub fn spawn_workers(ctx: &WorkerContext, n: usize) -> Vec<JoinHandle<()>> {
+    // Unique across processes and machines sharing a store (process ids are
+    // not: every container's first process is 1).
+    let node = uuid::Uuid::new_v4().simple().to_string();
     (0..n)
         .map(|k| {
             let ctx = ctx.clone();
-            let name = format!("{}-worker-{k}", std::process::id());
+            let name = format!("{}-worker-{k}", &node[..12]);
             tokio::spawn(async move { worker_loop(ctx, name).await })
         })
         .collect()
@@ -91,10 +125,10 @@ pub fn spawn_workers(ctx: &WorkerContext, n: usize) -> Vec<JoinHandle<()>> {
 
 async fn worker_loop(ctx: WorkerContext, name: String) {
     while !ctx.shutdown.is_cancelled() {
-        match ctx.store.claim(&name).await {
+        match ctx.store.claim(&name, ctx.lease).await {
             Ok(Some((job, input))) => {
                 let span = tracing::info_span!("job", id = %job.id, attempt = job.attempts);
-                run_job(&ctx, job, input).instrument(span).await;
+                run_job(&ctx, &name, job, input).instrument(span).await;
             }
             Ok(None) => {
                 tokio::select! {
@@ -181,7 +215,7 @@ fn solve(
     }
 }
 
-async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
+async fn run_job(ctx: &WorkerContext, worker: &str, job: JobRecord, input: Vec<u8>) {
     let started = Instant::now();
     let id = job.id.clone();
     let spec: JobSpec = match serde_json::from_value(job.spec.clone()) {
@@ -191,6 +225,7 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
                 .store
                 .fail(
                     &id,
+                    worker,
                     &job_error("internal", format!("unreadable job spec: {e}")),
                 )
                 .await;
@@ -210,18 +245,23 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
     let mut tick = tokio::time::interval(PROGRESS_INTERVAL);
     let mut user_cancel = false;
     let mut shutting_down = false;
+    let mut renewed = Instant::now();
     let outcome = loop {
         tokio::select! {
             res = &mut solve => break res,
             _ = tick.tick() => {
-                if rx.has_changed().unwrap_or(false) {
-                    let info = *rx.borrow_and_update();
-                    if let Some(info) = info {
-                        match ctx.store.progress(&id, &info).await {
-                            Ok(true) => { user_cancel = true; cancel.store(true, Ordering::SeqCst); }
-                            Ok(false) => {}
-                            Err(e) => warn!(error = %e, "cannot record progress"),
-                        }
+                let info = if rx.has_changed().unwrap_or(false) {
+                    *rx.borrow_and_update()
+                } else {
+                    None
+                };
+                // progress when there is news, else a heartbeat that only
+                // renews the lease, every third of it
+                if info.is_some() || renewed.elapsed() >= ctx.lease / 3 {
+                    match ctx.store.progress(&id, worker, info.as_ref(), ctx.lease).await {
+                        Ok(true) => { user_cancel = true; cancel.store(true, Ordering::SeqCst); }
+                        Ok(false) => renewed = Instant::now(),
+                        Err(e) => warn!(error = %e, "cannot record progress"),
                     }
                 }
             }
@@ -236,7 +276,10 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
     // (the sender is gone once the solve has returned; the value stays)
     let last = *rx.borrow();
     if let Some(info) = last
-        && let Err(e) = ctx.store.progress(&id, &info).await
+        && let Err(e) = ctx
+            .store
+            .progress(&id, worker, Some(&info), ctx.lease)
+            .await
     {
         warn!(error = %e, "cannot record progress");
     }
@@ -244,7 +287,7 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
     let user_cancel = user_cancel || (cancel.load(Ordering::SeqCst) && !shutting_down);
     let seconds = started.elapsed().as_secs_f64();
     let status = match outcome {
-        Ok(Ok((result, report))) => match ctx.store.complete(&id, &result, &report).await {
+        Ok(Ok((result, report))) => match ctx.store.complete(&id, worker, &result, &report).await {
             Ok(true) => "succeeded",
             Ok(false) => "superseded",
             Err(e) => {
@@ -253,16 +296,16 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
             }
         },
         Ok(Err((_, true))) if shutting_down && !user_cancel => {
-            let _ = ctx.store.requeue(&id).await;
+            let _ = ctx.store.requeue(&id, worker).await;
             info!("job handed back to the queue for shutdown");
             "requeued"
         }
         Ok(Err((_, true))) => {
-            let _ = ctx.store.finish_cancelled(&id).await;
+            let _ = ctx.store.finish_cancelled(&id, worker).await;
             "cancelled"
         }
         Ok(Err((err, false))) => {
-            let _ = ctx.store.fail(&id, &err).await;
+            let _ = ctx.store.fail(&id, worker, &err).await;
             "failed"
         }
         Err(join) => {
@@ -270,6 +313,7 @@ async fn run_job(ctx: &WorkerContext, job: JobRecord, input: Vec<u8>) {
                 .store
                 .fail(
                     &id,
+                    worker,
                     &job_error(
                         "internal",
                         format!("the solver stopped unexpectedly: {join}"),
