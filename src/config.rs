@@ -43,6 +43,17 @@ impl Default for Limits {
     }
 }
 
+/// What a process does.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Role {
+    /// The API and (unless `--workers 0`) job workers: `beltrami serve`.
+    #[default]
+    Service,
+    /// Job workers only, on a shared store, with `/healthz`, `/readyz` and
+    /// `/metrics` on `--addr`: `beltrami worker`.
+    Worker,
+}
+
 /// `beltrami serve` settings.
 #[derive(Clone, Debug, Args)]
 pub struct ServeConfig {
@@ -77,6 +88,9 @@ pub struct ServeConfig {
     /// Log format.
     #[arg(long, env = "BELTRAMI_LOG_FORMAT", value_enum, default_value_t = LogFormat::Plain)]
     pub log_format: LogFormat,
+    /// Set by the subcommand, not a flag.
+    #[arg(skip)]
+    pub role: Role,
 }
 
 impl ServeConfig {
@@ -93,7 +107,15 @@ impl ServeConfig {
             max_attempts: 3,
             limits: Limits::default(),
             log_format: LogFormat::Plain,
+            role: Role::Service,
         }
+    }
+
+    /// The store is one that several processes may share (PostgreSQL).
+    pub fn shared_store(&self) -> bool {
+        self.store
+            .as_deref()
+            .is_some_and(|u| u.starts_with("postgres://") || u.starts_with("postgresql://"))
     }
 
     pub fn cores() -> usize {

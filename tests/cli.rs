@@ -1064,3 +1064,15 @@ fn render_bad_input_exits_2() {
         "moebius",
     );
 }
+
+/// The scale-out roles need a shared store: refused with exit 2 on SQLite.
+#[test]
+fn bad_input_worker_roles_without_a_shared_store() {
+    let w = Work::new();
+    assert_bad_input(&w, &["worker", "--data", "d"], "needs a shared store");
+    assert_bad_input(
+        &w,
+        &["serve", "--workers", "0", "--data", "d"],
+        "needs a shared store",
+    );
+}

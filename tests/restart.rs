@@ -37,11 +37,17 @@ macro_rules! on_both_stores {
     };
 }
 
-/// Starts `beltrami serve` on a free port and reads the address from its
-/// JSON log line "beltrami is serving".
+/// Starts `beltrami serve` with one worker on a free port.
 fn start(data: &std::path::Path, backing: &Backing) -> Service {
+    launch("serve", data, backing, "1")
+}
+
+/// Starts `beltrami SUBCOMMAND` (`serve` or `worker`) with `workers` workers
+/// on a free port and reads the address from its JSON log line "beltrami is
+/// serving".
+fn launch(subcommand: &str, data: &std::path::Path, backing: &Backing, workers: &str) -> Service {
     let mut command = Command::new(env!("CARGO_BIN_EXE_beltrami"));
-    command.arg("serve");
+    command.arg(subcommand);
     if let Some(url) = backing.store_url() {
         command.arg("--store").arg(url);
     }
@@ -50,7 +56,7 @@ fn start(data: &std::path::Path, backing: &Backing) -> Service {
             "--addr",
             "127.0.0.1:0",
             "--workers",
-            "1",
+            workers,
             "--solver-threads",
             "1",
             "--log-format",
@@ -66,7 +72,7 @@ fn start(data: &std::path::Path, backing: &Backing) -> Service {
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("start beltrami serve");
+        .unwrap_or_else(|e| panic!("start beltrami {subcommand}: {e}"));
     let stderr = child.stderr.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
     std::thread::spawn(move || {
@@ -242,6 +248,39 @@ fn sigterm_hands_the_running_job_back_and_exits(store: Store) {
     assert_eq!(r.status(), 204);
     b.child.kill().unwrap();
     b.child.wait().unwrap();
+}
+
+/// Scale-out on one PostgreSQL store: an API-only node (`serve --workers 0`)
+/// takes the jobs, two `beltrami worker` processes run them, each exactly
+/// once; a worker answers only health and metrics.
+#[test]
+fn an_api_node_and_two_worker_processes_share_a_postgres_store() {
+    let dir = tempfile::tempdir().unwrap();
+    let backing = Backing::new(Store::Postgres);
+    let mut api = launch("serve", &dir.path().join("api"), &backing, "0");
+    let mut workers = [
+        launch("worker", &dir.path().join("w1"), &backing, "1"),
+        launch("worker", &dir.path().join("w2"), &backing, "1"),
+    ];
+    let ids: Vec<String> = (0..12).map(|k| submit(&api, "11x6", 20 + k)).collect();
+    for id in &ids {
+        let j = wait(&api, id, Duration::from_secs(120), |j| {
+            j["status"] == "succeeded"
+        });
+        assert_eq!(j["attempts"], 1, "run exactly once: {j}");
+    }
+    for w in &workers {
+        let health = client().get(format!("{}/healthz", w.base)).send().unwrap();
+        assert_eq!(health.status(), 200);
+        let metrics = client().get(format!("{}/metrics", w.base)).send().unwrap();
+        assert_eq!(metrics.status(), 200);
+        let jobs = client().get(format!("{}/v1/jobs", w.base)).send().unwrap();
+        assert_eq!(jobs.status(), 404, "a worker has no API");
+    }
+    for s in workers.iter_mut().chain([&mut api]) {
+        s.child.kill().unwrap();
+        s.child.wait().unwrap();
+    }
 }
 
 on_both_stores!(

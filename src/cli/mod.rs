@@ -43,6 +43,9 @@ pub enum Command {
     Surfaces,
     /// Run the HTTP service with its job workers.
     Serve(crate::config::ServeConfig),
+    /// Run only job workers, on a store other processes share
+    /// (--store postgres://…); /healthz, /readyz and /metrics on --addr.
+    Worker(crate::config::ServeConfig),
     /// Draw a mesh on a surface as PNG or SVG.
     Render(RenderArgs),
     /// Reproduce the paper's tables and figures.
@@ -279,6 +282,7 @@ where
         Command::Adapt(args) => adapt::run_adapt(&args),
         Command::Quality(args) => quality::run_quality(&args),
         Command::Serve(config) => serve::run_serve(&config),
+        Command::Worker(config) => serve::run_worker(config),
         Command::Render(args) => render::run_render(&args),
         Command::Repro(cmd) => repro::run_repro(&cmd),
         Command::Surfaces => {

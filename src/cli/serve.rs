@@ -1,7 +1,7 @@
 //! `beltrami serve`: the HTTP service with its workers.
 
 use super::CliError;
-use crate::config::{LogFormat, ServeConfig};
+use crate::config::{LogFormat, Role, ServeConfig};
 use crate::http;
 
 /// Sets up logging: `RUST_LOG` filters (default `info`), plain or JSON lines.
@@ -45,8 +45,11 @@ pub fn run_serve(config: &ServeConfig) -> Result<(), CliError> {
     if config.queue_capacity == 0 {
         return Err(CliError::input("--queue-capacity must be at least 1"));
     }
-    if config.workers == Some(0) {
-        return Err(CliError::input("--workers must be at least 1"));
+    if config.workers == Some(0) && !config.shared_store() {
+        return Err(CliError::input(
+            "--workers 0 (an API-only node) needs a shared store, --store postgres://…, \
+             whose other processes run the jobs",
+        ));
     }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -60,4 +63,21 @@ pub fn run_serve(config: &ServeConfig) -> Result<(), CliError> {
             .await
             .map_err(|e| CliError::Failure(e.to_string()))
     })
+}
+
+/// `beltrami worker`: the workers of `serve` without its API, for a store
+/// that other processes share.
+pub fn run_worker(mut config: ServeConfig) -> Result<(), CliError> {
+    if !config.shared_store() {
+        return Err(CliError::input(
+            "beltrami worker needs a shared store: --store postgres://… (or BELTRAMI_STORE)",
+        ));
+    }
+    if config.workers == Some(0) {
+        return Err(CliError::input(
+            "--workers must be at least 1 for beltrami worker",
+        ));
+    }
+    config.role = Role::Worker;
+    run_serve(&config)
 }

@@ -25,7 +25,7 @@ use tower_http::request_id::{
 use tower_http::trace::TraceLayer;
 use tracing::info;
 
-use crate::config::ServeConfig;
+use crate::config::{Role, ServeConfig};
 use crate::jobs::store::{self, JobStore, StoreError};
 use crate::jobs::worker::{Running, WorkerContext, spawn_lease_reaper, spawn_workers};
 use error::ApiError;
@@ -68,10 +68,15 @@ pub struct AppState {
 pub fn router(state: AppState) -> Router {
     let x_request_id = HeaderName::from_static("x-request-id");
     let body_limit = state.config.limits.max_body_bytes;
-    Router::new()
-        .merge(jobs::router())
-        .merge(quality::router())
-        .merge(health::router())
+    let routes = match state.config.role {
+        Role::Service => Router::new()
+            .merge(jobs::router())
+            .merge(quality::router())
+            .merge(health::router()),
+        // a worker process answers only its health and metrics
+        Role::Worker => health::router(),
+    };
+    routes
         .fallback(|| async { ApiError::not_found("no such route") })
         .method_not_allowed_fallback(|| async { ApiError::method_not_allowed() })
         .layer(axum::middleware::from_fn_with_state(state.clone(), metrics::track))
@@ -147,12 +152,18 @@ pub async fn launch_with_tcp_listener(
         lease: state.config.lease(),
     };
     spawn_lease_reaper(&ctx, state.config.max_attempts);
+    {
+        // wake idle workers at once when another process enqueues a job
+        let (store, wake, stop) = (ctx.store.clone(), ctx.wake.clone(), token.clone());
+        tokio::spawn(async move { store.watch_queue(wake, stop).await });
+    }
     let workers = spawn_workers(&ctx, state.config.worker_count());
     info!(
         addr = %listener.local_addr()?,
         workers = workers.len(),
         threads_per_solve = ctx.threads_per_solve,
         store = %crate::jobs::store::redacted_url(&state.config.store_url()),
+        role = ?state.config.role,
         "beltrami is serving"
     );
     let app = router(state);

@@ -29,8 +29,12 @@
 use std::str::FromStr;
 use std::time::Duration;
 
-use sqlx::postgres::{PgConnectOptions, PgPoolOptions, PgRow};
+use std::sync::Arc;
+
+use sqlx::postgres::{PgConnectOptions, PgListener, PgPoolOptions, PgRow};
 use sqlx::{PgPool, Postgres, Row, Transaction};
+use tokio::sync::Notify;
+use tokio_util::sync::CancellationToken;
 
 use super::rows::{self, job_columns, now_ms};
 use super::store::{
@@ -65,6 +69,17 @@ macro_rules! requeue_set {
          worker = NULL, lease_expires_at_ms = NULL"
     };
 }
+
+/// The LISTEN/NOTIFY channel on which enqueues wake idle workers.
+macro_rules! queue_channel {
+    () => {
+        "beltrami_queue"
+    };
+}
+
+/// How long the queue watcher waits before it listens again after losing
+/// its connection.
+const RELISTEN_AFTER: Duration = Duration::from_secs(1);
 
 /// Jobs in one PostgreSQL database.
 #[derive(Clone, Debug)]
@@ -159,6 +174,11 @@ impl JobStore for PostgresStore {
         sqlx::query("INSERT INTO job_data (job_id, input) VALUES ($1, $2)")
             .bind(&id)
             .bind(&job.input)
+            .execute(&mut *tx)
+            .await
+            .map_err(db)?;
+        // delivered to the listeners when the transaction commits
+        sqlx::query(concat!("NOTIFY ", queue_channel!()))
             .execute(&mut *tx)
             .await
             .map_err(db)?;
@@ -490,6 +510,33 @@ impl JobStore for PostgresStore {
             .map(|row| Ok((row.try_get(0).map_err(db)?, row.try_get(1).map_err(db)?)))
             .collect::<Result<Vec<(String, i64)>, StoreError>>()?;
         rows::status_counts(rows)
+    }
+
+    /// LISTEN on the queue channel (NOTIFY is sent by every enqueue, in its
+    /// transaction); a lost connection is listened on again, and meanwhile
+    /// the workers' polling carries on.
+    async fn watch_queue(&self, wake: Arc<Notify>, shutdown: CancellationToken) {
+        while !shutdown.is_cancelled() {
+            let listener = async {
+                let mut listener = PgListener::connect_with(&self.pool).await?;
+                listener.listen(queue_channel!()).await?;
+                loop {
+                    listener.recv().await?;
+                    wake.notify_waiters();
+                }
+            };
+            let ended: Result<(), sqlx::Error> = tokio::select! {
+                r = listener => r,
+                _ = shutdown.cancelled() => return,
+            };
+            if let Err(e) = ended {
+                tracing::warn!(error = %e, "lost the job queue's notifications; listening again");
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(RELISTEN_AFTER) => {}
+                _ = shutdown.cancelled() => return,
+            }
+        }
     }
 
     async fn ping(&self) -> Result<(), StoreError> {

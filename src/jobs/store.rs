@@ -12,6 +12,8 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
 
+use tokio_util::sync::CancellationToken;
+
 use serde::{Deserialize, Serialize};
 
 use crate::solver::IterationInfo;
@@ -227,6 +229,15 @@ pub trait JobStore: Send + Sync + 'static {
     async fn counts(&self) -> Result<Vec<(JobStatus, u64)>, StoreError>;
     /// Checks that the store answers.
     async fn ping(&self) -> Result<(), StoreError>;
+    /// Until `shutdown`: wakes `wake`'s waiters whenever any process sharing
+    /// the store enqueues a job (or hands one back), so idle workers start at
+    /// once rather than at their next poll. The default, for a store only this
+    /// process uses (whose submit handler wakes the workers itself), waits for
+    /// the shutdown.
+    async fn watch_queue(&self, wake: Arc<tokio::sync::Notify>, shutdown: CancellationToken) {
+        let _ = wake;
+        shutdown.cancelled().await;
+    }
 }
 
 /// Opens the store named by `url`:
