@@ -83,12 +83,14 @@ pub struct WorkerContext {
 /// Starts `n` worker tasks.
 /// Starts the task that takes back jobs whose lease has expired (their worker,
 /// on this node or another sharing the store, died or lost the store): every
-/// half lease it queues them again, or fails those that have had
-/// `max_attempts` claims, and wakes this node's idle workers.
+/// tenth of a lease (at least every second, at most ten times a second) it
+/// queues them again, or fails those that have had `max_attempts` claims, and
+/// wakes this node's idle workers. A dead worker's job is thus running again
+/// at most a lease and a tenth after its last heartbeat.
 pub fn spawn_lease_reaper(ctx: &WorkerContext, max_attempts: u32) -> JoinHandle<()> {
     let ctx = ctx.clone();
     tokio::spawn(async move {
-        let period = (ctx.lease / 2).max(Duration::from_millis(100));
+        let period = (ctx.lease / 10).clamp(Duration::from_millis(100), Duration::from_secs(1));
         loop {
             tokio::select! {
                 _ = tokio::time::sleep(period) => {}
