@@ -1641,10 +1641,18 @@ components:
               type: integer
               minimum: 0
             cg_solves:
-              description: Solves done by CG preconditioned with an earlier factor.
+              description: Solves done by CG (preconditioned with an earlier factor, or multigrid).
               type: integer
               minimum: 0
             cg_iterations:
+              type: integer
+              minimum: 0
+            multigrid_setups:
+              description: Full multigrid setups (aggregation, prolongators, Galerkin products).
+              type: integer
+              minimum: 0
+            multigrid_refreshes:
+              description: Multigrid refreshes (Galerkin products recomputed, aggregates kept).
               type: integer
               minimum: 0
         matrix_nnz:

@@ -45,11 +45,12 @@ pub fn run_adapt(args: &AdaptArgs) -> Result<(), CliError> {
         1 => Parallelism::Sequential,
         n => Parallelism::Threads(n),
     };
-    let adapted = solver::adapt(
+    let adapted = solver::adapt_with_solver(
         &mesh,
         surface.as_ref(),
         &params,
         parallelism,
+        args.linear_solver.into(),
         &mut NoProgress,
     )
     .map_err(solve_error)?;

@@ -97,6 +97,10 @@ pub struct AdaptArgs {
     /// Solver threads (0: one per core).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub threads: usize,
+    /// Linear solver: sparse Cholesky for small systems and multigrid CG for
+    /// large ones (auto), or either always.
+    #[arg(long, value_enum, default_value_t = LinearSolverArg::Auto)]
+    pub linear_solver: LinearSolverArg,
     /// Output mesh, by extension: .glb, .gltf (buffers embedded), else the JSON mesh format.
     #[arg(short = 'o', long = "output", value_name = "OUT.json|OUT.glb|OUT.gltf")]
     pub output: PathBuf,
@@ -183,6 +187,24 @@ impl From<QuadratureArg> for Quadrature {
         match q {
             QuadratureArg::Gauss2 => Quadrature::Gauss2,
             QuadratureArg::Gauss3 => Quadrature::Gauss3,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum LinearSolverArg {
+    Auto,
+    Direct,
+    Multigrid,
+}
+
+impl From<LinearSolverArg> for crate::solver::LinearSolver {
+    fn from(s: LinearSolverArg) -> Self {
+        use crate::solver::LinearSolver as L;
+        match s {
+            LinearSolverArg::Auto => L::Auto,
+            LinearSolverArg::Direct => L::Direct,
+            LinearSolverArg::Multigrid => L::Multigrid,
         }
     }
 }

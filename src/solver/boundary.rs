@@ -18,6 +18,7 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::amg::{self, CgFailure, Csr, Hierarchy, dot};
 use super::assembly::Assembly;
 use super::linear::{Cholesky, LinearError, LowerPattern};
 use super::mesh::{Mesh, Topology};
@@ -160,20 +161,190 @@ pub const MAX_CG_ITERATIONS: usize = 40;
 /// A solve that needed more CG iterations than this refactorises before the
 /// next one, so the preconditioner stays close to K.
 pub const REFACTOR_AFTER: usize = 5;
-/// Relative residual ‖r‖ ≤ CG_RTOL ‖b‖ ends the CG iteration.
+/// Relative residual ‖r‖ ≤ CG_RTOL ‖b‖ ends the CG iteration (direct path).
 pub const CG_RTOL: f64 = 1e-13;
 
-/// K restricted to the free nodes of one Dirichlet set, with a Cholesky
-/// factorisation; serves one or both coordinates.
+/// Reduced systems with more unknowns than this are solved by CG with the
+/// multigrid preconditioner of [`super::amg`], smaller ones by sparse
+/// Cholesky (see [`LinearSolver::Auto`] for the measurement behind it).
+pub const DIRECT_MAX_UNKNOWNS: usize = 30_000;
+/// Relative residual ‖r‖ ≤ MG_RTOL ‖b‖ ends multigrid-preconditioned CG.
 ///
-/// K changes little from one Picard iteration to the next, so the factor of
-/// an earlier K is an excellent preconditioner for the current one: each
-/// solve runs conjugate gradients on the current K, warm-started from the
-/// current nodes and preconditioned by the last factor, and refactorises only
-/// when CG needs many iterations (more than [`REFACTOR_AFTER`]) or fails to
-/// converge in [`MAX_CG_ITERATIONS`] (then it solves directly). The first
-/// solve is always a direct one. The residual is driven to [`CG_RTOL`]
-/// relative to the right-hand side, far below the displacement tolerances.
+/// The solve need only be accurate relative to the Picard update: each
+/// iteration starts from the current nodes, so CG works on the update alone,
+/// and 1e-10 of ‖b‖ puts the error far below the default displacement
+/// tolerance (1e-9) of the iteration itself. A mesh that is already a fixed
+/// point has a residual at rounding level and takes no CG iteration at all.
+pub const MG_RTOL: f64 = 1e-10;
+/// Multigrid-preconditioned CG iterations allowed before a solve fails.
+pub const MG_MAX_ITERATIONS: usize = 200;
+
+/// Which linear solver the reduced systems use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum LinearSolver {
+    /// Sparse Cholesky up to [`DIRECT_MAX_UNKNOWNS`] unknowns, multigrid CG
+    /// above. Measured on the table surface (structured quads, sliding
+    /// boundary, two systems, 10 iterations, 2 cores, linear phase per
+    /// iteration, direct / multigrid): 101² nodes 8.5 / 8.6 ms, 173² 34–48 /
+    /// 31–41 ms, 245² 94–104 / 67–74 ms, 317² 180–202 / 122–137 ms, and at
+    /// 1001² 5.2 s (the factor has 148 M entries) / about 0.7 s. The two
+    /// meet near 3 × 10⁴ unknowns;
+    /// below, the exact factor (and its 1e-13 residual) costs nothing extra.
+    #[default]
+    Auto,
+    /// Always sparse Cholesky (with CG on a stale factor).
+    Direct,
+    /// Always CG with the smoothed-aggregation multigrid preconditioner.
+    Multigrid,
+}
+
+impl LinearSolver {
+    fn multigrid(self, unknowns: usize) -> bool {
+        match self {
+            LinearSolver::Auto => unknowns > DIRECT_MAX_UNKNOWNS,
+            LinearSolver::Direct => false,
+            LinearSolver::Multigrid => true,
+        }
+    }
+}
+
+/// What the linear solves did over a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LinearStats {
+    /// Numeric Cholesky factorisations.
+    pub factorisations: usize,
+    /// Solves done by CG (preconditioned with an earlier factor, or multigrid).
+    pub cg_solves: usize,
+    /// CG iterations in all.
+    pub cg_iterations: usize,
+    /// Full multigrid setups (aggregation, prolongators, Galerkin products).
+    #[serde(default)]
+    pub multigrid_setups: usize,
+    /// Multigrid refreshes: Galerkin products recomputed, aggregates kept.
+    #[serde(default)]
+    pub multigrid_refreshes: usize,
+}
+
+impl LinearStats {
+    /// The counts of two runs added.
+    pub fn combined(self, o: LinearStats) -> LinearStats {
+        LinearStats {
+            factorisations: self.factorisations + o.factorisations,
+            cg_solves: self.cg_solves + o.cg_solves,
+            cg_iterations: self.cg_iterations + o.cg_iterations,
+            multigrid_setups: self.multigrid_setups + o.multigrid_setups,
+            multigrid_refreshes: self.multigrid_refreshes + o.multigrid_refreshes,
+        }
+    }
+}
+
+/// The reduced entries of one system: for each row (or lower column), its
+/// entries with their columns; entry e sums the full-K slots
+/// `slots[slot_start[e]..slot_start[e + 1]]`.
+struct Entries {
+    ptr: Vec<usize>,
+    idx: Vec<usize>,
+    slot_start: Vec<u32>,
+    slots: Vec<u32>,
+}
+
+/// Merges the rows of each unknown's nodes into reduced rows (all columns,
+/// or only those ≥ the row when `lower`).
+fn reduced_entries(
+    asm: &Assembly,
+    index: &[usize],
+    node_start: &[usize],
+    nodes: &[usize],
+    lower: bool,
+) -> Entries {
+    let count = node_start.len() - 1;
+    let mut out = Entries {
+        ptr: vec![0],
+        idx: vec![],
+        slot_start: vec![0],
+        slots: vec![],
+    };
+    let mut entries: Vec<(usize, usize)> = vec![];
+    for jj in 0..count {
+        entries.clear();
+        for &j in &nodes[node_start[jj]..node_start[jj + 1]] {
+            for s in asm.row_start[j]..asm.row_start[j + 1] {
+                let ii = index[asm.col[s]];
+                if ii != usize::MAX && (!lower || ii >= jj) {
+                    entries.push((ii, s));
+                }
+            }
+        }
+        entries.sort_unstable();
+        for (k, &(ii, s)) in entries.iter().enumerate() {
+            if k == 0 || entries[k - 1].0 != ii {
+                if k > 0 {
+                    out.slot_start.push(out.slots.len() as u32);
+                }
+                out.idx.push(ii);
+            }
+            out.slots.push(s as u32);
+        }
+        if !entries.is_empty() {
+            out.slot_start.push(out.slots.len() as u32);
+        }
+        out.ptr.push(out.idx.len());
+    }
+    out
+}
+
+/// How a reduced system is solved.
+enum Method {
+    /// Sparse Cholesky; the factor of an earlier K preconditions CG.
+    Direct {
+        chol: Box<Cholesky>,
+        /// The factor is of the current K or recent enough to precondition it.
+        usable_factor: bool,
+    },
+    /// CG preconditioned by smoothed-aggregation multigrid on `matrix`.
+    Multigrid {
+        matrix: Csr,
+        hierarchy: Option<Box<Hierarchy>>,
+        /// What to do to the hierarchy before the next solve.
+        pending: Upkeep,
+        /// How the hierarchy was last prepared, and the CG iterations of the
+        /// first solve after the last full setup.
+        last: Upkeep,
+        baseline: usize,
+    },
+}
+
+/// Upkeep of a multigrid hierarchy between solves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Upkeep {
+    /// Use it as it is.
+    Keep,
+    /// Recompute the Galerkin products (aggregates and prolongators kept).
+    Refresh,
+    /// Full setup.
+    Rebuild,
+}
+
+/// K restricted to the free nodes of one Dirichlet set; serves one or both
+/// coordinates.
+///
+/// **Direct** (small systems): K changes little from one Picard iteration to
+/// the next, so the Cholesky factor of an earlier K is an excellent
+/// preconditioner for the current one: each solve runs conjugate gradients on
+/// the current K, warm-started from the current nodes and preconditioned by
+/// the last factor, and refactorises only when CG needs many iterations (more
+/// than [`REFACTOR_AFTER`]) or fails to converge in [`MAX_CG_ITERATIONS`]
+/// (then it solves directly). The first solve is always a direct one. The
+/// residual is driven to [`CG_RTOL`] relative to the right-hand side.
+///
+/// **Multigrid** (large systems): CG on the current K, warm-started from the
+/// current nodes, preconditioned by one V-cycle of [`super::amg`], to
+/// [`MG_RTOL`]. The hierarchy is set up on the first solve and kept; when a
+/// solve needs clearly more iterations than the first one after the last
+/// setup (more than baseline + max(2, baseline/2)), the next solve first
+/// refreshes the Galerkin products, and if that does not bring the count
+/// back, sets the hierarchy up anew. A solve that fails with a kept
+/// hierarchy is retried once with a fresh one before the error is returned.
 pub struct ReducedSystem {
     /// The coordinates (0 = u, 1 = v) this system solves for.
     pub coords: Vec<usize>,
@@ -183,61 +354,41 @@ pub struct ReducedSystem {
     nodes: Vec<usize>,
     /// Reduced index of each node (usize::MAX for fixed nodes).
     index: Vec<usize>,
-    /// Slots in the full K summed into each entry of the reduced lower
-    /// pattern: entry e sums `slots[slot_start[e]..slot_start[e + 1]]`.
-    slot_start: Vec<usize>,
-    slots: Vec<usize>,
+    /// Full-K slots summed into each stored entry (see [`Entries`]).
+    slot_start: Vec<u32>,
+    slots: Vec<u32>,
+    /// Lower-pattern values (direct path; the multigrid matrix holds its own).
     values: Vec<f64>,
-    chol: Cholesky,
-    /// The factor is of the current K or recent enough to precondition it.
-    usable_factor: bool,
+    method: Method,
     rhs: Vec<f64>,
     /// Counters for the report.
     pub stats: LinearStats,
 }
 
-/// What the linear solves did over a run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct LinearStats {
-    /// Numeric Cholesky factorisations.
-    pub factorisations: usize,
-    /// Solves done by CG preconditioned with an earlier factor.
-    pub cg_solves: usize,
-    /// CG iterations in all.
-    pub cg_iterations: usize,
-}
-
 impl std::fmt::Debug for ReducedSystem {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ReducedSystem")
-            .field("coords", &self.coords)
-            .field("unknowns", &self.unknowns())
-            .field("cholesky", &self.chol)
-            .finish()
+        let mut d = f.debug_struct("ReducedSystem");
+        d.field("coords", &self.coords)
+            .field("unknowns", &self.unknowns());
+        match &self.method {
+            Method::Direct { chol, .. } => d.field("cholesky", chol),
+            Method::Multigrid { hierarchy, .. } => d.field("multigrid", hierarchy),
+        };
+        d.finish()
     }
-}
-
-/// Σ x_i y_i over fixed-size chunks added in order: the same result for any
-/// number of threads.
-fn dot(x: &[f64], y: &[f64]) -> f64 {
-    x.par_chunks(4096)
-        .zip(y.par_chunks(4096))
-        .map(|(a, b)| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>())
-        .collect::<Vec<f64>>()
-        .iter()
-        .sum()
 }
 
 impl ReducedSystem {
     /// Builds the reduced pattern for the nodes with `fixed[i] == false`
-    /// (node i using the unknown of `twin[i]`) and analyses it (symbolic
-    /// factorisation, done once).
+    /// (node i using the unknown of `twin[i]`); for the direct method it
+    /// analyses the pattern (symbolic factorisation, done once).
     pub fn new(
         asm: &Assembly,
         fixed: &[bool],
         twin: &[usize],
         coords: Vec<usize>,
         par: faer::Par,
+        solver: LinearSolver,
     ) -> Result<Self, LinearError> {
         let n = fixed.len();
         let mut index = vec![usize::MAX; n];
@@ -268,57 +419,55 @@ impl ReducedSystem {
                 fill[k] += 1;
             }
         }
-        // column J of the lower pattern: every (I ≥ J, full slot) of the rows
-        // of J's nodes, merged by I
-        let mut col_ptr = vec![0usize];
-        let mut row_idx = vec![];
-        let mut slot_start = vec![0usize];
-        let mut slots = vec![];
-        let mut entries: Vec<(usize, usize)> = vec![];
-        for jj in 0..count {
-            entries.clear();
-            for &j in &nodes[node_start[jj]..node_start[jj + 1]] {
-                for s in asm.row_start[j]..asm.row_start[j + 1] {
-                    let ii = index[asm.col[s]];
-                    if ii != usize::MAX && ii >= jj {
-                        entries.push((ii, s));
-                    }
-                }
-            }
-            entries.sort_unstable();
-            for (k, &(ii, s)) in entries.iter().enumerate() {
-                if k == 0 || entries[k - 1].0 != ii {
-                    if k > 0 {
-                        slot_start.push(slots.len());
-                    }
-                    row_idx.push(ii);
-                }
-                slots.push(s);
-            }
-            if !entries.is_empty() {
-                slot_start.push(slots.len());
-            }
-            col_ptr.push(row_idx.len());
-        }
-        let chol = Cholesky::analyse(
-            LowerPattern {
-                n: count,
-                col_ptr,
-                row_idx,
-            },
-            par,
-        )?;
+        let multigrid = solver.multigrid(count);
+        // direct: column J of the lower pattern; multigrid: row J of all of K_ff
+        let e = reduced_entries(asm, &index, &node_start, &nodes, !multigrid);
+        let entries = e.slot_start.len() - 1;
+        let (method, values) = if multigrid {
+            let matrix = Csr {
+                rows: count,
+                cols: count,
+                ptr: e.ptr,
+                idx: e.idx.iter().map(|&j| j as u32).collect(),
+                val: vec![0.0; entries],
+            };
+            (
+                Method::Multigrid {
+                    matrix,
+                    hierarchy: None,
+                    pending: Upkeep::Rebuild,
+                    last: Upkeep::Rebuild,
+                    baseline: 0,
+                },
+                vec![],
+            )
+        } else {
+            let chol = Cholesky::analyse(
+                LowerPattern {
+                    n: count,
+                    col_ptr: e.ptr,
+                    row_idx: e.idx,
+                },
+                par,
+            )?;
+            (
+                Method::Direct {
+                    chol: Box::new(chol),
+                    usable_factor: false,
+                },
+                vec![0.0; entries],
+            )
+        };
         Ok(Self {
-            values: vec![0.0; slot_start.len() - 1],
+            values,
             rhs: vec![0.0; count * coords.len()],
             coords,
             node_start,
             nodes,
             index,
-            slot_start,
-            slots,
-            chol,
-            usable_factor: false,
+            slot_start: e.slot_start,
+            slots: e.slots,
+            method,
             stats: LinearStats::default(),
         })
     }
@@ -331,43 +480,38 @@ impl ReducedSystem {
         self.node_start.len() - 1
     }
 
+    /// Stored entries of the Cholesky factor (the coarsest level's for multigrid).
     pub fn factor_nnz(&self) -> usize {
-        self.chol.factor_nnz()
+        match &self.method {
+            Method::Direct { chol, .. } => chol.factor_nnz(),
+            Method::Multigrid { hierarchy, .. } => {
+                hierarchy.as_ref().map_or(0, |h| h.coarse_factor_nnz())
+            }
+        }
+    }
+
+    /// Whether this system is solved by multigrid-preconditioned CG.
+    pub fn is_multigrid(&self) -> bool {
+        matches!(self.method, Method::Multigrid { .. })
     }
 
     /// y = K_ff x for the columns of x (reduced numbering, column-major).
     fn multiply(&self, asm: &Assembly, x: &[f64], y: &mut [f64], columns: usize) {
-        let m = self.unknowns();
-        for k in 0..columns {
-            let xk = &x[k * m..(k + 1) * m];
-            y[k * m..(k + 1) * m]
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(ii, yi)| {
-                    let mut acc = 0.0;
-                    for &i in self.nodes_of(ii) {
-                        for s in asm.row_start[i]..asm.row_start[i + 1] {
-                            let j = self.index[asm.col[s]];
-                            if j != usize::MAX {
-                                acc += asm.value(s) * xk[j];
-                            }
-                        }
-                    }
-                    *yi = acc;
-                });
-        }
+        multiply_with(
+            &self.node_start,
+            &self.nodes,
+            &self.index,
+            asm,
+            x,
+            y,
+            columns,
+        );
     }
 
-    fn factorize(&mut self) -> Result<(), LinearError> {
-        self.chol.factorize(&self.values)?;
-        self.stats.factorisations += 1;
-        self.usable_factor = true;
-        Ok(())
-    }
-
-    /// Preconditioned CG on every column of `self.rhs`, from `x` (in/out).
-    /// Returns the iterations used, or None when a column did not converge.
-    fn pcg(&mut self, asm: &Assembly, x: &mut [f64]) -> Option<usize> {
+    /// Preconditioned CG with the (possibly stale) Cholesky factor on every
+    /// column of `self.rhs`, from `x` (in/out). Returns the iterations used,
+    /// or None when a column did not converge.
+    fn direct_pcg(&mut self, asm: &Assembly, x: &mut [f64]) -> Option<usize> {
         let m = self.unknowns();
         let k = self.coords.len();
         let b = std::mem::take(&mut self.rhs);
@@ -380,21 +524,37 @@ impl ReducedSystem {
         let mut done: Vec<bool> = (0..k)
             .map(|c| dot(&r[c * m..(c + 1) * m], &r[c * m..(c + 1) * m]).sqrt() <= target[c])
             .collect();
+        let Method::Direct { chol, .. } = &mut self.method else {
+            unreachable!("direct_pcg on a multigrid system")
+        };
         let mut z = r.clone();
-        self.chol.solve_in_place(&mut z, k);
+        chol.solve_in_place(&mut z, k);
         let mut p = z.clone();
         let mut rz: Vec<f64> = (0..k)
             .map(|c| dot(&r[c * m..(c + 1) * m], &z[c * m..(c + 1) * m]))
             .collect();
         let mut q = vec![0.0; m * k];
         let mut used = 0;
-        while !done.iter().all(|d| *d) {
+        let mut result = None;
+        while result.is_none() {
+            if done.iter().all(|d| *d) {
+                result = Some(Some(used));
+                break;
+            }
             if used == MAX_CG_ITERATIONS {
-                self.rhs = b;
-                return None;
+                result = Some(None);
+                break;
             }
             used += 1;
-            self.multiply(asm, &p, &mut q, k);
+            multiply_with(
+                &self.node_start,
+                &self.nodes,
+                &self.index,
+                asm,
+                &p,
+                &mut q,
+                k,
+            );
             for c in 0..k {
                 if done[c] {
                     continue;
@@ -402,8 +562,8 @@ impl ReducedSystem {
                 let cols = c * m..(c + 1) * m;
                 let pq = dot(&p[cols.clone()], &q[cols.clone()]);
                 if pq.is_nan() || pq <= 0.0 {
-                    self.rhs = b;
-                    return None;
+                    result = Some(None);
+                    break;
                 }
                 let alpha = rz[c] / pq;
                 x[cols.clone()]
@@ -418,8 +578,11 @@ impl ReducedSystem {
                     done[c] = true;
                 }
             }
+            if result.is_some() {
+                break;
+            }
             z.copy_from_slice(&r);
-            self.chol.solve_in_place(&mut z, k);
+            chol.solve_in_place(&mut z, k);
             for c in 0..k {
                 if done[c] {
                     continue;
@@ -435,7 +598,7 @@ impl ReducedSystem {
             }
         }
         self.rhs = b;
-        Some(used)
+        result.flatten()
     }
 
     /// Solves K_ff a_f = −λ² f_f − K_fd a_d for this system's coordinates with
@@ -454,12 +617,25 @@ impl ReducedSystem {
             return Ok(());
         }
         let (slot_start, slots) = (&self.slot_start, &self.slots);
-        self.values.par_iter_mut().enumerate().for_each(|(e, v)| {
-            *v = slots[slot_start[e]..slot_start[e + 1]]
+        let refill = |e: usize| -> f64 {
+            slots[slot_start[e] as usize..slot_start[e + 1] as usize]
                 .iter()
-                .map(|&s| asm.value(s))
-                .sum();
-        });
+                .map(|&s| asm.value(s as usize))
+                .sum()
+        };
+        match &mut self.method {
+            Method::Direct { .. } => self
+                .values
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(e, v)| *v = refill(e)),
+            Method::Multigrid { matrix, .. } => matrix
+                .val
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(4096)
+                .for_each(|(e, v)| *v = refill(e)),
+        }
         let (node_start, nodes) = (&self.node_start, &self.nodes);
         for (k, &c) in self.coords.iter().enumerate() {
             let rhs = &mut self.rhs[k * m..(k + 1) * m];
@@ -478,32 +654,17 @@ impl ReducedSystem {
             });
         }
         let columns = self.coords.len();
-        let mut solution = None;
-        if self.usable_factor {
-            let mut x = vec![0.0; m * columns];
-            for (k, &c) in self.coords.iter().enumerate() {
-                for (ii, xi) in x[k * m..(k + 1) * m].iter_mut().enumerate() {
-                    *xi = uv[self.nodes_of(ii)[0]][c];
-                }
-            }
-            if let Some(used) = self.pcg(asm, &mut x) {
-                self.stats.cg_solves += 1;
-                self.stats.cg_iterations += used;
-                if used > REFACTOR_AFTER {
-                    self.usable_factor = false;
-                }
-                solution = Some(x);
+        let mut x = vec![0.0; m * columns];
+        for (k, &c) in self.coords.iter().enumerate() {
+            for (ii, xi) in x[k * m..(k + 1) * m].iter_mut().enumerate() {
+                *xi = uv[self.nodes_of(ii)[0]][c];
             }
         }
-        let x = match solution {
-            Some(x) => x,
-            None => {
-                self.factorize()?;
-                let mut x = self.rhs.clone();
-                self.chol.solve_in_place(&mut x, columns);
-                x
-            }
-        };
+        if self.is_multigrid() {
+            self.solve_multigrid(&mut x)?;
+        } else {
+            self.solve_direct(asm, &mut x)?;
+        }
         for (k, &c) in self.coords.iter().enumerate() {
             for (ii, r) in x[k * m..(k + 1) * m].iter().enumerate() {
                 for &i in self.nodes_of(ii) {
@@ -512,5 +673,169 @@ impl ReducedSystem {
             }
         }
         Ok(())
+    }
+
+    /// The direct path: CG on a stale factor, else refactorise and solve.
+    fn solve_direct(&mut self, asm: &Assembly, x: &mut [f64]) -> Result<(), LinearError> {
+        let Method::Direct { usable_factor, .. } = &self.method else {
+            unreachable!("solve_direct on a multigrid system")
+        };
+        if *usable_factor && let Some(used) = self.direct_pcg(asm, x) {
+            self.stats.cg_solves += 1;
+            self.stats.cg_iterations += used;
+            if used > REFACTOR_AFTER
+                && let Method::Direct { usable_factor, .. } = &mut self.method
+            {
+                *usable_factor = false;
+            }
+            return Ok(());
+        }
+        let columns = self.coords.len();
+        let Method::Direct {
+            chol,
+            usable_factor,
+        } = &mut self.method
+        else {
+            unreachable!()
+        };
+        chol.factorize(&self.values)?;
+        self.stats.factorisations += 1;
+        *usable_factor = true;
+        x.copy_from_slice(&self.rhs);
+        chol.solve_in_place(x, columns);
+        Ok(())
+    }
+
+    /// The multigrid path (see the type's doc for the upkeep rule).
+    fn solve_multigrid(&mut self, x: &mut [f64]) -> Result<(), LinearError> {
+        let m = self.unknowns();
+        let Method::Multigrid {
+            matrix,
+            hierarchy,
+            pending,
+            last,
+            baseline,
+        } = &mut self.method
+        else {
+            unreachable!("solve_multigrid on a direct system")
+        };
+        let start = x.to_vec();
+        let mut retried = false;
+        loop {
+            let upkeep = if hierarchy.is_none() {
+                Upkeep::Rebuild
+            } else {
+                *pending
+            };
+            match upkeep {
+                Upkeep::Rebuild => {
+                    *hierarchy = Some(Box::new(Hierarchy::build(matrix)?));
+                    self.stats.multigrid_setups += 1;
+                }
+                Upkeep::Refresh => {
+                    hierarchy.as_mut().expect("built").refresh(matrix)?;
+                    self.stats.multigrid_refreshes += 1;
+                }
+                Upkeep::Keep => {}
+            }
+            let h = hierarchy.as_mut().expect("built");
+            h.update_finest(matrix)?;
+            let mut used = 0;
+            let mut failure = None;
+            for k in 0..self.coords.len() {
+                let cols = k * m..(k + 1) * m;
+                let b = &self.rhs[cols.clone()];
+                let bnorm = dot(b, b).sqrt();
+                if bnorm == 0.0 {
+                    x[cols].iter_mut().for_each(|v| *v = 0.0);
+                    continue;
+                }
+                match amg::pcg(
+                    matrix,
+                    h,
+                    b,
+                    &mut x[cols],
+                    MG_RTOL * bnorm,
+                    MG_MAX_ITERATIONS,
+                ) {
+                    Ok(u) => {
+                        used = used.max(u);
+                        self.stats.cg_solves += 1;
+                        self.stats.cg_iterations += u;
+                    }
+                    Err(f) => {
+                        failure = Some(f);
+                        break;
+                    }
+                }
+            }
+            match failure {
+                None => {
+                    let limit = |b: usize| b + (b / 2).max(2);
+                    *pending = match upkeep {
+                        Upkeep::Rebuild => {
+                            *baseline = used;
+                            Upkeep::Keep
+                        }
+                        _ if used <= limit(*baseline) => Upkeep::Keep,
+                        Upkeep::Refresh => Upkeep::Rebuild,
+                        Upkeep::Keep if *last == Upkeep::Refresh => Upkeep::Rebuild,
+                        Upkeep::Keep => Upkeep::Refresh,
+                    };
+                    if upkeep != Upkeep::Keep {
+                        *last = upkeep;
+                    }
+                    return Ok(());
+                }
+                Some(_) if upkeep != Upkeep::Rebuild && !retried => {
+                    retried = true;
+                    *pending = Upkeep::Rebuild;
+                    x.copy_from_slice(&start);
+                }
+                Some(CgFailure::Breakdown { iteration }) => {
+                    return Err(LinearError::Breakdown { iteration });
+                }
+                Some(CgFailure::NotConverged {
+                    iterations,
+                    residual,
+                }) => {
+                    return Err(LinearError::NotConverged {
+                        iterations,
+                        residual,
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// y = K_ff x through the full K (direct path; no reduced copy of K is kept).
+fn multiply_with(
+    node_start: &[usize],
+    nodes: &[usize],
+    index: &[usize],
+    asm: &Assembly,
+    x: &[f64],
+    y: &mut [f64],
+    columns: usize,
+) {
+    let m = node_start.len() - 1;
+    for k in 0..columns {
+        let xk = &x[k * m..(k + 1) * m];
+        y[k * m..(k + 1) * m]
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(ii, yi)| {
+                let mut acc = 0.0;
+                for &i in &nodes[node_start[ii]..node_start[ii + 1]] {
+                    for s in asm.row_start[i]..asm.row_start[i + 1] {
+                        let j = index[asm.col[s]];
+                        if j != usize::MAX {
+                            acc += asm.value(s) * xk[j];
+                        }
+                    }
+                }
+                *yi = acc;
+            });
     }
 }

@@ -11,13 +11,17 @@
 //! factorisation serves two right-hand sides; with sliding boundaries the free
 //! sets differ and each coordinate has its own factorisation.
 //!
-//! Why Cholesky rather than preconditioned CG: the solve must be exact enough
-//! that the fixed point of a uniform grid moves by less than 1e-12, and the
-//! Picard loop needs hundreds of solves of the same pattern. Measured on this
-//! project's meshes (`beltrami bench`, docs/PERFORMANCE.md when it lands), the
-//! numeric refactorisation costs about the same as a few tens of CG
-//! iterations, while Jacobi-preconditioned CG needs O(√n) iterations that grow
-//! with the mesh; a multilevel method is the planned route past 10⁶ nodes.
+//! **Which solver, by measurement.** This module serves the small systems.
+//! Sparse Cholesky's fill grows faster than the mesh (nested-dissection
+//! orderings give O(n log n) entries and O(n^1.5) work on 2-D meshes; faer's
+//! AMD measured 148 M factor entries and 5.2 s a Picard iteration at 10⁶
+//! nodes, 2.8 GB peak), while CG with a multigrid preconditioner
+//! ([`super::amg`]) costs O(n) per iteration with a count that hardly grows
+//! (7–11 per solve from 10⁴ to 10⁶ nodes, warm-started). The two meet near
+//! 3 × 10⁴ unknowns (the figures are in [`super::boundary::LinearSolver`]):
+//! above [`super::boundary::DIRECT_MAX_UNKNOWNS`] the reduced systems use
+//! multigrid CG, below it this factorisation, reused as a CG preconditioner
+//! over Picard iterations, which is exact to 1e-13 and as fast there.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{
@@ -39,6 +43,14 @@ pub enum LinearError {
     NotPositiveDefinite { pivot: usize },
     #[error("sparse factorisation failed: {0}")]
     Factorisation(String),
+    #[error(
+        "conjugate gradients broke down at iteration {iteration} (pᵀKp ≤ 0 or not finite): the stiffness matrix or its preconditioner is not positive definite"
+    )]
+    Breakdown { iteration: usize },
+    #[error(
+        "conjugate gradients did not converge in {iterations} iterations (residual {residual:e})"
+    )]
+    NotConverged { iterations: usize, residual: f64 },
 }
 
 /// A symmetric matrix pattern in compressed-column form, lower triangle only

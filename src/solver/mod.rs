@@ -7,6 +7,7 @@
 //! about each iteration (the observer may cancel). Nodes move in (u, v) only,
 //! so they stay exactly on the surface. All types are `Send`.
 
+pub mod amg;
 pub mod assembly;
 pub mod boundary;
 pub mod generate;
@@ -21,7 +22,7 @@ pub mod target_metric;
 use serde::{Deserialize, Serialize};
 
 pub use assembly::Quadrature;
-pub use boundary::BoundaryCondition;
+pub use boundary::{BoundaryCondition, LinearSolver};
 pub use mesh::{Cell, Mesh, MeshError};
 pub use picard::{
     Control, IterationInfo, IterationRecord, NoProgress, Progress, StopReason, StopRule,
@@ -216,6 +217,26 @@ pub fn adapt(
     parallelism: Parallelism,
     progress: &mut dyn Progress,
 ) -> Result<Adapted, SolveError> {
+    adapt_with_solver(
+        mesh,
+        surface,
+        params,
+        parallelism,
+        LinearSolver::Auto,
+        progress,
+    )
+}
+
+/// [`adapt`] with an explicit choice of linear solver (for tests and
+/// benchmarks; [`LinearSolver::Auto`] picks by system size).
+pub fn adapt_with_solver(
+    mesh: &Mesh,
+    surface: &dyn Surface,
+    params: &Params,
+    parallelism: Parallelism,
+    solver: LinearSolver,
+    progress: &mut dyn Progress,
+) -> Result<Adapted, SolveError> {
     params.validate()?;
     let mut mesh = mesh.clone();
     let check = mesh.validate(&surface.domain())?;
@@ -233,5 +254,15 @@ pub fn adapt(
         .num_threads(threads)
         .build()
         .map_err(|e| SolveError::Threads(e.to_string()))?;
-    pool.install(|| picard::run(&mesh, check.reoriented, surface, params, par, progress))
+    pool.install(|| {
+        picard::run(
+            &mesh,
+            check.reoriented,
+            surface,
+            params,
+            par,
+            solver,
+            progress,
+        )
+    })
 }

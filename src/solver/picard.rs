@@ -38,7 +38,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
-use super::boundary::{Constraints, LinearStats, ReducedSystem};
+use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem};
 use super::mesh::{Mesh, Topology, is_folded};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
@@ -172,6 +172,7 @@ pub(super) fn run(
     surface: &dyn Surface,
     params: &Params,
     par: faer::Par,
+    solver: LinearSolver,
     progress: &mut dyn Progress,
 ) -> Result<Adapted, SolveError> {
     let start = Instant::now();
@@ -192,6 +193,7 @@ pub(super) fn run(
             &constraints.twin[0],
             vec![0, 1],
             par,
+            solver,
         )?]
     } else {
         vec![
@@ -201,6 +203,7 @@ pub(super) fn run(
                 &constraints.twin[0],
                 vec![0],
                 par,
+                solver,
             )?,
             ReducedSystem::new(
                 &asm,
@@ -208,6 +211,7 @@ pub(super) fn run(
                 &constraints.twin[1],
                 vec![1],
                 par,
+                solver,
             )?,
         ]
     };
@@ -361,11 +365,7 @@ pub(super) fn run(
             systems: systems.len(),
             linear: systems
                 .iter()
-                .fold(LinearStats::default(), |a, s| LinearStats {
-                    factorisations: a.factorisations + s.stats.factorisations,
-                    cg_solves: a.cg_solves + s.stats.cg_solves,
-                    cg_iterations: a.cg_iterations + s.stats.cg_iterations,
-                }),
+                .fold(LinearStats::default(), |a, s| a.combined(s.stats)),
             matrix_nnz: asm.nnz(),
             factor_nnz: systems.iter().map(|s| s.factor_nnz()).sum(),
             colours: asm.colour_count(),
@@ -385,8 +385,16 @@ pub(super) fn run(
 mod tests {
     use super::super::generate::{self, Diagonal};
     use super::super::surface::Builtin;
-    use super::super::{BoundaryCondition, Parallelism, Params, StopRule, adapt};
+    use super::super::{BoundaryCondition, LinearSolver, Parallelism, Params, StopRule, adapt};
     use super::*;
+
+    /// The largest change of a coordinate between two node sets.
+    fn max_moved(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x[0] - y[0]).abs().max((x[1] - y[1]).abs()))
+            .fold(0.0, f64::max)
+    }
 
     fn params(lambda2: f64, boundary: BoundaryCondition, stop: StopRule, n: usize) -> Params {
         Params {
@@ -411,14 +419,58 @@ mod tests {
                 &mut NoProgress,
             )
             .unwrap();
-            let moved = mesh
-                .uv
-                .iter()
-                .zip(&a.mesh.uv)
-                .map(|(x, y)| (x[0] - y[0]).abs().max((x[1] - y[1]).abs()))
-                .fold(0.0, f64::max);
+            let moved = max_moved(&mesh.uv, &a.mesh.uv);
             assert!(moved <= 1e-12, "{stop:?}: moved {moved}");
         }
+    }
+
+    /// The same invariant on the multigrid path: the warm start is the
+    /// solution, so CG takes no iteration and no node moves.
+    #[test]
+    fn uniform_plane_grid_is_a_fixed_point_with_multigrid() {
+        let mesh = generate::structured(&Builtin::Plane.domain(), 41, 41).unwrap();
+        let p = params(0.0, BoundaryCondition::Fixed, StopRule::Iterations, 5);
+        let a = super::super::adapt_with_solver(
+            &mesh,
+            &Builtin::Plane,
+            &p,
+            Parallelism::Threads(2),
+            LinearSolver::Multigrid,
+            &mut NoProgress,
+        )
+        .unwrap();
+        let moved = max_moved(&mesh.uv, &a.mesh.uv);
+        assert!(moved <= 1e-12, "moved {moved}");
+        assert_eq!(a.report.solver.linear.multigrid_setups, 1);
+        assert_eq!(a.report.solver.linear.factorisations, 0);
+    }
+
+    /// Multigrid CG and sparse Cholesky give the same iterates (to far below
+    /// the displacement tolerance), with sliding edges and two systems, and
+    /// the multigrid result does not depend on the thread count.
+    #[test]
+    fn multigrid_agrees_with_cholesky_and_ignores_thread_count() {
+        let mesh = generate::structured(&Builtin::Corkscrew.domain(), 61, 31).unwrap();
+        let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, 8);
+        let run = |solver, par| {
+            super::super::adapt_with_solver(
+                &mesh,
+                &Builtin::Corkscrew,
+                &p,
+                par,
+                solver,
+                &mut NoProgress,
+            )
+            .unwrap()
+        };
+        let direct = run(LinearSolver::Direct, Parallelism::Sequential);
+        let mg1 = run(LinearSolver::Multigrid, Parallelism::Sequential);
+        let mg2 = run(LinearSolver::Multigrid, Parallelism::Threads(2));
+        assert_eq!(mg1.mesh.uv, mg2.mesh.uv);
+        assert_eq!(mg1.report.solver.systems, 2);
+        assert!(mg1.report.solver.linear.multigrid_setups >= 2);
+        let diff = max_moved(&direct.mesh.uv, &mg1.mesh.uv);
+        assert!(diff < 1e-8, "multigrid vs direct: {diff}");
     }
 
     /// A jittered plane grid with folded cells comes out unfolded and nearly

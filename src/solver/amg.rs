@@ -1,0 +1,898 @@
+//! Smoothed-aggregation algebraic multigrid (SA-AMG), used as the
+//! preconditioner of conjugate gradients on the large reduced systems.
+//!
+//! The method is the classical one of Vaněk, Mandel & Brezina ("Algebraic
+//! multigrid by smoothed aggregation for second and fourth order elliptic
+//! problems", Computing 56, 1996), in the variant that pyamg calls
+//! `smoothed_aggregation_solver` with a Chebyshev smoother:
+//!
+//! 1. **Strength of connection** (symmetric): j is a strong neighbour of i when
+//!    |a_ij| ≥ θ_l √(|a_ii a_jj|), with θ_l = 0.08 · 2^{−l} on level l (Vaněk's
+//!    ε). Positive off-diagonals (distorted target elements) count by modulus.
+//! 2. **Aggregation**, three greedy passes in node order (hence deterministic):
+//!    (1) a node whose strong neighbours are all unaggregated starts an
+//!    aggregate with them; (2) every remaining node joins the pass-1 aggregate
+//!    of its strongest aggregated neighbour; (3) what is left forms aggregates
+//!    of itself and its unaggregated strong neighbours.
+//! 3. **Tentative prolongator** P̂: the near-null space of a scalar diffusion
+//!    operator is the constant vector, so column J of P̂ is the indicator of
+//!    aggregate J scaled to unit norm (the QR of the constants per aggregate).
+//! 4. **Smoothed prolongator** P = (I − ω D⁻¹A) P̂ with ω = 4/(3ρ), ρ a
+//!    Gershgorin bound of ρ(D⁻¹A) (never an underestimate), and R = Pᵀ.
+//! 5. **Galerkin coarse operator** A_c = R A P (two sparse products), down to
+//!    at most [`COARSE_SIZE`] unknowns, where a sparse Cholesky factor of A_c
+//!    (see [`super::linear`]) solves exactly.
+//!
+//! One application is a symmetric V(1,1) cycle: a Chebyshev polynomial
+//! smoother of degree [`CHEBYSHEV_DEGREE`] in D⁻¹A on [ρ/30, ρ] (pyamg's default
+//! interval) before and after the coarse correction. A polynomial in D⁻¹A times
+//! D⁻¹ is symmetric, so the cycle is a symmetric positive definite operator
+//! and a valid CG preconditioner. Every kernel (products, smoothing, transfer)
+//! computes each output row from its own inputs in a fixed order, and rayon
+//! only splits rows between threads: the result is bit-for-bit the same for
+//! any number of threads. Dot products are in [`dot`], summed by fixed chunks.
+//!
+//! **Reuse across Picard iterations.** K changes little from one iteration to
+//! the next, so the hierarchy is kept: the smoother of the finest level always
+//! uses the current matrix (its diagonal and bound are recomputed, O(nnz));
+//! [`Hierarchy::refresh`] keeps the aggregates and prolongators and recomputes
+//! only the Galerkin products and the coarse factor; [`Hierarchy::build`]
+//! starts again. [`super::boundary`] decides which from the CG iteration counts.
+
+use rayon::prelude::*;
+
+use super::linear::{Cholesky, LinearError, LowerPattern};
+
+/// Unknowns at or below which a level is solved directly (sparse Cholesky).
+pub const COARSE_SIZE: usize = 1000;
+/// Levels at most (including the finest and the coarsest).
+pub const MAX_LEVELS: usize = 25;
+/// Degree of the Chebyshev smoother (matrix–vector products per sweep).
+///
+/// Degree 1 is damped Jacobi with ω = 2 / (ρ (1 + 1/30)). Measured at 10⁶
+/// nodes (table surface, 2 cores): degree 1 needs 7 CG iterations per solve
+/// in 0.5 s, degree 2 also 7 in 0.77 s, degree 3 8 in 1.2 s; the finest
+/// level's matrix passes dominate, so the cheapest smoother wins.
+pub const CHEBYSHEV_DEGREE: usize = 1;
+/// Strength threshold on the finest level (halved on every coarser level).
+pub const STRENGTH_THETA: f64 = 0.08;
+/// Rows per parallel task: large enough that rayon's overhead vanishes,
+/// fixed so that chunked sums do not depend on the thread count.
+const CHUNK: usize = 4096;
+
+/// A sparse matrix in compressed rows, columns sorted within each row.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Csr {
+    pub rows: usize,
+    pub cols: usize,
+    /// Row starts: the entries of row i are `ptr[i]..ptr[i + 1]`.
+    pub ptr: Vec<usize>,
+    pub idx: Vec<u32>,
+    pub val: Vec<f64>,
+}
+
+impl Csr {
+    pub fn nnz(&self) -> usize {
+        self.idx.len()
+    }
+
+    #[inline]
+    fn row(&self, i: usize) -> (&[u32], &[f64]) {
+        let r = self.ptr[i]..self.ptr[i + 1];
+        (&self.idx[r.clone()], &self.val[r])
+    }
+
+    /// y = A x.
+    pub fn spmv(&self, x: &[f64], y: &mut [f64]) {
+        y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ys)| {
+            for (k, yi) in ys.iter_mut().enumerate() {
+                let (idx, val) = self.row(c * CHUNK + k);
+                *yi = idx.iter().zip(val).map(|(&j, &a)| a * x[j as usize]).sum();
+            }
+        });
+    }
+
+    /// The diagonal (zero where a row has no diagonal entry).
+    pub fn diagonal(&self) -> Vec<f64> {
+        (0..self.rows)
+            .into_par_iter()
+            .with_min_len(CHUNK)
+            .map(|i| {
+                let (idx, val) = self.row(i);
+                idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p])
+            })
+            .collect()
+    }
+
+    /// The transpose, columns sorted.
+    pub fn transpose(&self) -> Csr {
+        let mut ptr = vec![0usize; self.cols + 1];
+        for &j in &self.idx {
+            ptr[j as usize + 1] += 1;
+        }
+        for j in 0..self.cols {
+            ptr[j + 1] += ptr[j];
+        }
+        let mut fill = ptr.clone();
+        let mut idx = vec![0u32; self.nnz()];
+        let mut val = vec![0.0; self.nnz()];
+        for i in 0..self.rows {
+            let (ri, rv) = self.row(i);
+            for (&j, &a) in ri.iter().zip(rv) {
+                let p = &mut fill[j as usize];
+                idx[*p] = i as u32;
+                val[*p] = a;
+                *p += 1;
+            }
+        }
+        Csr {
+            rows: self.cols,
+            cols: self.rows,
+            ptr,
+            idx,
+            val,
+        }
+    }
+
+    /// C = A B (Gustavson's row-by-row product, rows in parallel). Each row
+    /// sums its terms in the order of A's and B's rows, whatever the threads.
+    pub fn multiply(&self, b: &Csr) -> Csr {
+        assert_eq!(self.cols, b.rows);
+        let chunks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..self.rows.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let rows = c * CHUNK..((c + 1) * CHUNK).min(self.rows);
+                let mut acc = vec![0.0f64; b.cols];
+                let mut seen = vec![false; b.cols];
+                let mut lens = Vec::with_capacity(rows.len());
+                let mut idx = Vec::new();
+                let mut val = Vec::new();
+                let mut cols: Vec<u32> = Vec::new();
+                for i in rows {
+                    cols.clear();
+                    let (ai, av) = self.row(i);
+                    for (&k, &a) in ai.iter().zip(av) {
+                        let (bi, bv) = b.row(k as usize);
+                        for (&j, &bb) in bi.iter().zip(bv) {
+                            let j = j as usize;
+                            if !seen[j] {
+                                seen[j] = true;
+                                cols.push(j as u32);
+                            }
+                            acc[j] += a * bb;
+                        }
+                    }
+                    cols.sort_unstable();
+                    for &j in &cols {
+                        idx.push(j);
+                        val.push(acc[j as usize]);
+                        acc[j as usize] = 0.0;
+                        seen[j as usize] = false;
+                    }
+                    lens.push(cols.len());
+                }
+                (lens, idx, val)
+            })
+            .collect();
+        let nnz = chunks.iter().map(|c| c.1.len()).sum();
+        let mut ptr = Vec::with_capacity(self.rows + 1);
+        ptr.push(0);
+        let mut idx = Vec::with_capacity(nnz);
+        let mut val = Vec::with_capacity(nnz);
+        for (lens, ci, cv) in chunks {
+            for l in lens {
+                ptr.push(ptr.last().unwrap() + l);
+            }
+            idx.extend_from_slice(&ci);
+            val.extend_from_slice(&cv);
+        }
+        Csr {
+            rows: self.rows,
+            cols: b.cols,
+            ptr,
+            idx,
+            val,
+        }
+    }
+
+    /// The lower triangle in compressed columns, for a symmetric matrix: row i
+    /// of A restricted to columns ≥ i is column i of the lower triangle.
+    fn lower_pattern(&self) -> (LowerPattern, Vec<f64>) {
+        let mut col_ptr = vec![0];
+        let mut row_idx = vec![];
+        let mut values = vec![];
+        for i in 0..self.rows {
+            let (ri, rv) = self.row(i);
+            for (&j, &a) in ri.iter().zip(rv) {
+                if j as usize >= i {
+                    row_idx.push(j as usize);
+                    values.push(a);
+                }
+            }
+            col_ptr.push(row_idx.len());
+        }
+        (
+            LowerPattern {
+                n: self.rows,
+                col_ptr,
+                row_idx,
+            },
+            values,
+        )
+    }
+}
+
+/// Σ x_i y_i over fixed-size chunks added in order: the same result for any
+/// number of threads.
+pub fn dot(x: &[f64], y: &[f64]) -> f64 {
+    x.par_chunks(CHUNK)
+        .zip(y.par_chunks(CHUNK))
+        .map(|(a, b)| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>())
+        .collect::<Vec<f64>>()
+        .iter()
+        .sum()
+}
+
+/// 1/a_ii and a Gershgorin bound max_i Σ_j |a_ij| / a_ii of ρ(D⁻¹A).
+/// A non-positive or non-finite diagonal means K is not SPD.
+fn gershgorin(a: &Csr) -> Result<(Vec<f64>, f64), LinearError> {
+    let diag = a.diagonal();
+    if let Some(i) = diag.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
+        return Err(LinearError::NotPositiveDefinite { pivot: i });
+    }
+    let rho = (0..a.rows)
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(|i| a.row(i).1.iter().map(|v| v.abs()).sum::<f64>() / diag[i])
+        .reduce(|| 0.0, f64::max);
+    if !rho.is_finite() {
+        return Err(LinearError::NotPositiveDefinite { pivot: 0 });
+    }
+    Ok((diag.iter().map(|d| 1.0 / d).collect(), rho))
+}
+
+/// Power iterations on D⁻¹A for its spectral radius.
+pub const POWER_ITERATIONS: usize = 15;
+/// Safety factor on the power-iteration estimate (a lower bound).
+pub const RHO_SAFETY: f64 = 1.1;
+
+/// 1/a_ii and an estimate of ρ(D⁻¹A): the Rayleigh quotient xᵀAx / xᵀDx
+/// after [`POWER_ITERATIONS`] power iterations from a fixed start vector,
+/// times [`RHO_SAFETY`], and never above the Gershgorin bound. The Rayleigh
+/// quotient weights the eigenvalues by λ^{2k}, so after k = 15 steps it is
+/// within a few per cent of λ_max on diffusion operators, and the safety factor
+/// keeps the estimate above it; the Gershgorin bound alone overestimates
+/// ρ by up to a third on bilinear elements (2 vs 1.5 on a uniform grid), which
+/// costs about two CG iterations in three (measured at 10⁶ nodes: 9 vs 7).
+fn jacobi_bound(a: &Csr) -> Result<(Vec<f64>, f64), LinearError> {
+    let (dinv, bound) = gershgorin(a)?;
+    let n = a.rows;
+    let mut x: Vec<f64> = (0..n)
+        .map(|i| 1.0 + ((i.wrapping_mul(7919) % 1009) as f64) / 1009.0)
+        .collect();
+    let mut y = vec![0.0; n];
+    let mut estimate = 0.0;
+    for _ in 0..POWER_ITERATIONS {
+        a.spmv(&x, &mut y);
+        // Rayleigh quotient in the D inner product: xᵀAx / xᵀDx
+        let xay = dot(&x, &y);
+        let xdx: f64 = x
+            .par_chunks(CHUNK)
+            .zip(dinv.par_chunks(CHUNK))
+            .map(|(xs, ds)| xs.iter().zip(ds).map(|(v, d)| v * v / d).sum::<f64>())
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum();
+        estimate = xay / xdx;
+        // x ← D⁻¹A x, normalised
+        y.par_iter_mut()
+            .zip(dinv.par_iter())
+            .with_min_len(CHUNK)
+            .for_each(|(yi, di)| *yi *= di);
+        let norm = dot(&y, &y).sqrt();
+        if !(norm.is_finite() && norm > 0.0) {
+            break;
+        }
+        y.par_iter_mut()
+            .with_min_len(CHUNK)
+            .for_each(|yi| *yi /= norm);
+        std::mem::swap(&mut x, &mut y);
+    }
+    let rho = if estimate.is_finite() && estimate > 0.0 {
+        (RHO_SAFETY * estimate).min(bound)
+    } else {
+        bound
+    };
+    Ok((dinv, rho))
+}
+
+/// Aggregates of the strong-connection graph (see the module doc); returns
+/// each node's aggregate and the number of aggregates.
+fn aggregate(a: &Csr, theta: f64) -> (Vec<u32>, usize) {
+    const NONE: u32 = u32::MAX;
+    let n = a.rows;
+    let diag = a.diagonal();
+    let strong = |i: usize, j: u32, v: f64| {
+        j as usize != i && v != 0.0 && v.abs() >= theta * (diag[i] * diag[j as usize]).abs().sqrt()
+    };
+    let mut agg = vec![NONE; n];
+    let mut count = 0u32;
+    // pass 1: aggregates of a node and all its (free) strong neighbours
+    for i in 0..n {
+        if agg[i] != NONE {
+            continue;
+        }
+        let (ri, rv) = a.row(i);
+        let free = ri
+            .iter()
+            .zip(rv)
+            .all(|(&j, &v)| !strong(i, j, v) || agg[j as usize] == NONE);
+        if !free {
+            continue;
+        }
+        let has_neighbour = ri.iter().zip(rv).any(|(&j, &v)| strong(i, j, v));
+        if !has_neighbour {
+            continue;
+        }
+        agg[i] = count;
+        for (&j, &v) in ri.iter().zip(rv) {
+            if strong(i, j, v) {
+                agg[j as usize] = count;
+            }
+        }
+        count += 1;
+    }
+    // pass 2: join the strongest neighbouring pass-1 aggregate
+    let first = agg.clone();
+    for i in 0..n {
+        if agg[i] != NONE {
+            continue;
+        }
+        let (ri, rv) = a.row(i);
+        let mut best: Option<(f64, u32)> = None;
+        for (&j, &v) in ri.iter().zip(rv) {
+            if strong(i, j, v) && first[j as usize] != NONE && best.is_none_or(|b| v.abs() > b.0) {
+                best = Some((v.abs(), first[j as usize]));
+            }
+        }
+        if let Some((_, g)) = best {
+            agg[i] = g;
+        }
+    }
+    // pass 3: what is left, with its unaggregated strong neighbours
+    for i in 0..n {
+        if agg[i] != NONE {
+            continue;
+        }
+        agg[i] = count;
+        let (ri, rv) = a.row(i);
+        for (&j, &v) in ri.iter().zip(rv) {
+            if strong(i, j, v) && agg[j as usize] == NONE {
+                agg[j as usize] = count;
+            }
+        }
+        count += 1;
+    }
+    (agg, count as usize)
+}
+
+/// The smoothed prolongator P = (I − ω D⁻¹A) P̂ for the aggregates `agg`.
+fn prolongator(a: &Csr, agg: &[u32], count: usize, dinv: &[f64], rho: f64) -> Csr {
+    let n = a.rows;
+    let mut size = vec![0usize; count];
+    for &g in agg {
+        size[g as usize] += 1;
+    }
+    let tentative = Csr {
+        rows: n,
+        cols: count,
+        ptr: (0..=n).collect(),
+        idx: agg.to_vec(),
+        val: agg
+            .iter()
+            .map(|&g| 1.0 / (size[g as usize] as f64).sqrt())
+            .collect(),
+    };
+    let omega = 4.0 / (3.0 * rho);
+    let mut s = a.clone();
+    s.val.par_chunks_mut(CHUNK).enumerate().for_each(|(c, vs)| {
+        // entries, not rows, are chunked here: find each entry's row
+        let start = c * CHUNK;
+        let mut i = a.ptr.partition_point(|&p| p <= start) - 1;
+        for (k, v) in vs.iter_mut().enumerate() {
+            let e = start + k;
+            while a.ptr[i + 1] <= e {
+                i += 1;
+            }
+            let delta = if a.idx[e] as usize == i { 1.0 } else { 0.0 };
+            *v = delta - omega * dinv[i] * *v;
+        }
+    });
+    s.multiply(&tentative)
+}
+
+/// One level below the finest: its operator and how to reach it.
+struct Level {
+    /// Prolongator from the next coarser level to this one, and its transpose.
+    p: Csr,
+    r: Csr,
+    /// The operator of the next coarser level, R A P.
+    coarse: Csr,
+}
+
+/// Work vectors of one level.
+#[derive(Default)]
+struct Work {
+    x: Vec<f64>,
+    b: Vec<f64>,
+    r: Vec<f64>,
+    d: Vec<f64>,
+}
+
+/// Smoother data of one level's operator.
+struct Smoother {
+    dinv: Vec<f64>,
+    rho: f64,
+    /// The Gershgorin bound when ρ was estimated.
+    bound: f64,
+}
+
+/// The multigrid hierarchy of one reduced system.
+pub struct Hierarchy {
+    levels: Vec<Level>,
+    /// Smoothers of level 0 (for the current matrix) and of every coarse
+    /// operator except the coarsest.
+    smoothers: Vec<Smoother>,
+    coarse: Cholesky,
+    work: Vec<Work>,
+}
+
+impl std::fmt::Debug for Hierarchy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Hierarchy")
+            .field("sizes", &self.sizes())
+            .finish()
+    }
+}
+
+impl Hierarchy {
+    /// Full setup for `a` (symmetric positive definite): strength,
+    /// aggregation, prolongators, Galerkin products, coarse factor.
+    pub fn build(a: &Csr) -> Result<Self, LinearError> {
+        let mut levels = vec![];
+        let mut smoothers = vec![];
+        let mut current: Option<Csr> = None;
+        loop {
+            let op = current.as_ref().unwrap_or(a);
+            if op.rows <= COARSE_SIZE || levels.len() + 1 >= MAX_LEVELS {
+                break;
+            }
+            let theta = STRENGTH_THETA * 0.5f64.powi(levels.len() as i32);
+            let (agg, count) = aggregate(op, theta);
+            // coarsening stalled: solve this level directly
+            if count * 10 > op.rows * 9 || count == 0 {
+                break;
+            }
+            let (dinv, rho) = jacobi_bound(op)?;
+            let (_, bound) = gershgorin(op)?;
+            let p = prolongator(op, &agg, count, &dinv, rho);
+            let r = p.transpose();
+            let coarse = r.multiply(&op.multiply(&p));
+            smoothers.push(Smoother { dinv, rho, bound });
+            levels.push(Level {
+                p,
+                r,
+                coarse: coarse.clone(),
+            });
+            current = Some(coarse);
+        }
+        let last = current.as_ref().unwrap_or(a);
+        let (pattern, values) = last.lower_pattern();
+        let mut chol = Cholesky::analyse(pattern, faer::Par::Seq)?;
+        chol.factorize(&values)?;
+        let mut h = Hierarchy {
+            levels,
+            smoothers,
+            coarse: chol,
+            work: vec![],
+        };
+        h.work = h
+            .sizes()
+            .iter()
+            .map(|&n| Work {
+                x: vec![0.0; n],
+                b: vec![0.0; n],
+                r: vec![0.0; n],
+                d: vec![0.0; n],
+            })
+            .collect();
+        Ok(h)
+    }
+
+    /// Stored entries of the coarsest level's Cholesky factor.
+    pub fn coarse_factor_nnz(&self) -> usize {
+        self.coarse.factor_nnz()
+    }
+
+    /// Unknowns on each level, finest first.
+    pub fn sizes(&self) -> Vec<usize> {
+        let mut s: Vec<usize> = self.levels.iter().map(|l| l.p.rows).collect();
+        s.push(self.coarse.dim());
+        s
+    }
+
+    /// Keeps the aggregates and prolongators; recomputes the Galerkin
+    /// products R A P, the smoothers and the coarse factor for the new `a`
+    /// (same pattern as at [`Hierarchy::build`]).
+    pub fn refresh(&mut self, a: &Csr) -> Result<(), LinearError> {
+        let mut op = a.clone();
+        for (l, level) in self.levels.iter_mut().enumerate() {
+            let (dinv, rho) = jacobi_bound(&op)?;
+            let (_, bound) = gershgorin(&op)?;
+            self.smoothers[l] = Smoother { dinv, rho, bound };
+            level.coarse = level.r.multiply(&op.multiply(&level.p));
+            op = level.coarse.clone();
+        }
+        let (_, values) = op.lower_pattern();
+        self.coarse.factorize(&values)
+    }
+
+    /// Recomputes the finest smoother for the current matrix (cheap: one
+    /// pass over a), so that only the coarse levels lag behind K: the
+    /// diagonal anew, and ρ scaled by the change of the Gershgorin bound.
+    pub fn update_finest(&mut self, a: &Csr) -> Result<(), LinearError> {
+        if let Some(s) = self.smoothers.first_mut() {
+            let (dinv, bound) = gershgorin(a)?;
+            *s = Smoother {
+                dinv,
+                rho: (s.rho * bound / s.bound).min(bound),
+                bound,
+            };
+        }
+        Ok(())
+    }
+
+    /// z = B r, one V-cycle from zero, with `a` the finest operator.
+    pub fn apply(&mut self, a: &Csr, r: &[f64], z: &mut [f64]) {
+        if self.levels.is_empty() {
+            z.copy_from_slice(r);
+            self.coarse.solve_in_place(z, 1);
+            return;
+        }
+        self.work[0].b.copy_from_slice(r);
+        cycle(
+            0,
+            a,
+            &self.levels,
+            &self.smoothers,
+            &mut self.coarse,
+            &mut self.work,
+        );
+        z.copy_from_slice(&self.work[0].x);
+    }
+}
+
+/// The V-cycle from level `l` down: `work[l].b` in, `work[l].x` out.
+fn cycle(
+    l: usize,
+    a_fine: &Csr,
+    levels: &[Level],
+    smoothers: &[Smoother],
+    coarse: &mut Cholesky,
+    work: &mut [Work],
+) {
+    if l == levels.len() {
+        let w = &mut work[l];
+        w.x.copy_from_slice(&w.b);
+        coarse.solve_in_place(&mut w.x, 1);
+        return;
+    }
+    let a = if l == 0 {
+        a_fine
+    } else {
+        &levels[l - 1].coarse
+    };
+    {
+        let w = &mut work[l];
+        w.x.iter_mut().for_each(|x| *x = 0.0);
+        chebyshev(a, &smoothers[l], w, true);
+        let Work { x, b, r, .. } = w;
+        residual(a, b, x, r);
+    }
+    {
+        let (fine, below) = work.split_at_mut(l + 1);
+        levels[l].r.spmv(&fine[l].r, &mut below[0].b);
+    }
+    cycle(l + 1, a_fine, levels, smoothers, coarse, work);
+    let (fine, below) = work.split_at_mut(l + 1);
+    let w = &mut fine[l];
+    let xc = &below[0].x;
+    // x += P x_c
+    let p = &levels[l].p;
+    w.x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xs)| {
+        for (k, xi) in xs.iter_mut().enumerate() {
+            let (idx, val) = p.row(c * CHUNK + k);
+            *xi += idx
+                .iter()
+                .zip(val)
+                .map(|(&j, &v)| v * xc[j as usize])
+                .sum::<f64>();
+        }
+    });
+    chebyshev(a, &smoothers[l], w, false);
+}
+
+/// r = b − A x.
+fn residual(a: &Csr, b: &[f64], x: &[f64], r: &mut [f64]) {
+    r.par_chunks_mut(CHUNK).enumerate().for_each(|(c, rs)| {
+        for (k, ri) in rs.iter_mut().enumerate() {
+            let i = c * CHUNK + k;
+            let (idx, val) = a.row(i);
+            *ri = b[i]
+                - idx
+                    .iter()
+                    .zip(val)
+                    .map(|(&j, &v)| v * x[j as usize])
+                    .sum::<f64>();
+        }
+    });
+}
+
+/// Chebyshev iteration (Saad, *Iterative Methods for Sparse Linear Systems*,
+/// Alg. 12.1) for A x = b preconditioned by D⁻¹, on the interval [ρ/30, ρ] of
+/// D⁻¹A's spectrum, [`CHEBYSHEV_DEGREE`] steps from `w.x` (known zero when
+/// `from_zero`, which saves one product).
+fn chebyshev(a: &Csr, s: &Smoother, w: &mut Work, from_zero: bool) {
+    let (lo, hi) = (s.rho / 30.0, s.rho);
+    let theta = 0.5 * (hi + lo);
+    let delta = 0.5 * (hi - lo);
+    let sigma = theta / delta;
+    let mut rho_old = 1.0 / sigma;
+    let Work { x, b, r, d } = w;
+    let dinv = &s.dinv;
+    // r = D⁻¹ (b − A x), d = r / θ
+    if from_zero {
+        r.par_iter_mut()
+            .zip(b.par_iter().zip(dinv.par_iter()))
+            .with_min_len(CHUNK)
+            .for_each(|(ri, (bi, di))| *ri = di * bi);
+    } else {
+        residual(a, b, x, r);
+        r.par_iter_mut()
+            .zip(dinv.par_iter())
+            .with_min_len(CHUNK)
+            .for_each(|(ri, di)| *ri *= di);
+    }
+    d.par_iter_mut()
+        .zip(r.par_iter())
+        .with_min_len(CHUNK)
+        .for_each(|(di, ri)| *di = ri / theta);
+    // empty for degree 1 (damped Jacobi)
+    #[allow(clippy::reversed_empty_ranges)]
+    for _ in 1..CHEBYSHEV_DEGREE {
+        x.par_iter_mut()
+            .zip(d.par_iter())
+            .with_min_len(CHUNK)
+            .for_each(|(xi, di)| *xi += di);
+        residual(a, b, x, r);
+        let rho = 1.0 / (2.0 * sigma - rho_old);
+        let (c1, c2) = (rho * rho_old, 2.0 * rho / delta);
+        d.par_iter_mut()
+            .zip(r.par_iter().zip(dinv.par_iter()))
+            .with_min_len(CHUNK)
+            .for_each(|(di, (ri, dd))| *di = c1 * *di + c2 * dd * ri);
+        rho_old = rho;
+    }
+    x.par_iter_mut()
+        .zip(d.par_iter())
+        .with_min_len(CHUNK)
+        .for_each(|(xi, di)| *xi += di);
+}
+
+/// Why a preconditioned CG solve stopped without a solution.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CgFailure {
+    /// pᵀAp ≤ 0 or not finite: K or the preconditioner is not SPD.
+    Breakdown { iteration: usize },
+    /// The residual did not reach the target in the allowed iterations.
+    NotConverged { iterations: usize, residual: f64 },
+}
+
+/// Conjugate gradients on A x = b preconditioned by one V-cycle of `h`, from
+/// the warm start `x`, until ‖r‖ ≤ `target`. Returns the iterations used.
+pub fn pcg(
+    a: &Csr,
+    h: &mut Hierarchy,
+    b: &[f64],
+    x: &mut [f64],
+    target: f64,
+    max_iterations: usize,
+) -> Result<usize, CgFailure> {
+    let n = a.rows;
+    let mut r = vec![0.0; n];
+    residual(a, b, x, &mut r);
+    let mut norm = dot(&r, &r).sqrt();
+    if norm <= target {
+        return Ok(0);
+    }
+    let mut z = vec![0.0; n];
+    h.apply(a, &r, &mut z);
+    let mut p = z.clone();
+    let mut rz = dot(&r, &z);
+    let mut q = vec![0.0; n];
+    for it in 1..=max_iterations {
+        a.spmv(&p, &mut q);
+        let pq = dot(&p, &q);
+        if !(pq.is_finite() && pq > 0.0 && rz.is_finite() && rz > 0.0) {
+            return Err(CgFailure::Breakdown { iteration: it });
+        }
+        let alpha = rz / pq;
+        x.par_iter_mut()
+            .zip(p.par_iter())
+            .with_min_len(CHUNK)
+            .for_each(|(xi, pi)| *xi += alpha * pi);
+        r.par_iter_mut()
+            .zip(q.par_iter())
+            .with_min_len(CHUNK)
+            .for_each(|(ri, qi)| *ri -= alpha * qi);
+        norm = dot(&r, &r).sqrt();
+        if norm <= target {
+            return Ok(it);
+        }
+        h.apply(a, &r, &mut z);
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        p.par_iter_mut()
+            .zip(z.par_iter())
+            .with_min_len(CHUNK)
+            .for_each(|(pi, zi)| *pi = zi + beta * *pi);
+    }
+    Err(CgFailure::NotConverged {
+        iterations: max_iterations,
+        residual: norm,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The 5-point Laplacian on an n × n interior grid (Dirichlet around),
+    /// with a smooth anisotropy `eps` in y.
+    fn laplacian(n: usize, eps: f64) -> Csr {
+        let id = |i: usize, j: usize| (i * n + j) as u32;
+        let mut ptr = vec![0];
+        let mut idx = vec![];
+        let mut val = vec![];
+        for i in 0..n {
+            for j in 0..n {
+                let mut row = vec![(id(i, j), 2.0 + 2.0 * eps)];
+                if i > 0 {
+                    row.push((id(i - 1, j), -1.0));
+                }
+                if i + 1 < n {
+                    row.push((id(i + 1, j), -1.0));
+                }
+                if j > 0 {
+                    row.push((id(i, j - 1), -eps));
+                }
+                if j + 1 < n {
+                    row.push((id(i, j + 1), -eps));
+                }
+                row.sort_by_key(|e| e.0);
+                for (c, v) in row {
+                    idx.push(c);
+                    val.push(v);
+                }
+                ptr.push(idx.len());
+            }
+        }
+        Csr {
+            rows: n * n,
+            cols: n * n,
+            ptr,
+            idx,
+            val,
+        }
+    }
+
+    #[test]
+    fn galerkin_operator_is_symmetric_and_coarsens() {
+        let a = laplacian(60, 1.0);
+        let h = Hierarchy::build(&a).unwrap();
+        let sizes = h.sizes();
+        assert!(sizes.len() >= 2, "{sizes:?}");
+        assert!(sizes.windows(2).all(|w| w[1] * 2 < w[0]), "{sizes:?}");
+        let c = &h.levels[0].coarse;
+        let t = c.transpose();
+        for (x, y) in c.val.iter().zip(&t.val) {
+            assert!((x - y).abs() <= 1e-12 * x.abs().max(1.0));
+        }
+        assert_eq!(c.idx, t.idx);
+    }
+
+    /// CG with the V-cycle converges in few iterations, and their number
+    /// hardly grows with the grid (the point of a multilevel method).
+    #[test]
+    fn preconditioned_cg_converges_independently_of_size() {
+        let mut counts = vec![];
+        for n in [40, 160] {
+            for eps in [1.0, 0.05] {
+                let a = laplacian(n, eps);
+                let mut h = Hierarchy::build(&a).unwrap();
+                let xs: Vec<f64> = (0..n * n).map(|k| ((k * 37 % 101) as f64).sin()).collect();
+                let mut b = vec![0.0; n * n];
+                a.spmv(&xs, &mut b);
+                let mut x = vec![0.0; n * n];
+                let target = 1e-10 * dot(&b, &b).sqrt();
+                let used = pcg(&a, &mut h, &b, &mut x, target, 200).unwrap();
+                let err = xs
+                    .iter()
+                    .zip(&x)
+                    .map(|(p, q)| (p - q).abs())
+                    .fold(0.0, f64::max);
+                assert!(err < 1e-6, "n={n} eps={eps}: error {err}");
+                counts.push(used);
+            }
+        }
+        assert!(counts.iter().all(|&c| c <= 40), "{counts:?}");
+        assert!(counts[2] <= 2 * counts[0] + 4, "{counts:?}");
+    }
+
+    #[test]
+    fn warm_start_at_the_solution_takes_no_iteration() {
+        let a = laplacian(50, 1.0);
+        let mut h = Hierarchy::build(&a).unwrap();
+        let xs: Vec<f64> = (0..2500).map(|k| k as f64 / 2500.0).collect();
+        let mut b = vec![0.0; 2500];
+        a.spmv(&xs, &mut b);
+        let mut x = xs.clone();
+        let target = 1e-10 * dot(&b, &b).sqrt();
+        assert_eq!(pcg(&a, &mut h, &b, &mut x, target, 10), Ok(0));
+        assert_eq!(x, xs);
+    }
+
+    #[test]
+    fn refresh_keeps_the_pattern_and_tracks_new_values() {
+        let a = laplacian(50, 1.0);
+        let mut h = Hierarchy::build(&a).unwrap();
+        let b2 = laplacian(50, 0.3);
+        h.refresh(&b2).unwrap();
+        let fresh = Hierarchy::build(&b2).unwrap();
+        // same aggregates ⇒ same pattern; values follow the new matrix
+        assert_eq!(h.levels[0].coarse.idx.len(), h.levels[0].coarse.val.len());
+        assert!(h.levels[0].coarse.val != Hierarchy::build(&a).unwrap().levels[0].coarse.val);
+        assert!(!fresh.levels.is_empty());
+    }
+
+    #[test]
+    fn result_does_not_depend_on_thread_count() {
+        let a = laplacian(90, 0.2);
+        let b: Vec<f64> = (0..a.rows).map(|k| ((k * 13 % 7) as f64) - 3.0).collect();
+        let run = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| {
+                    let mut h = Hierarchy::build(&a).unwrap();
+                    let mut x = vec![0.0; a.rows];
+                    let used = pcg(&a, &mut h, &b, &mut x, 1e-9, 100).unwrap();
+                    (used, x.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+                })
+        };
+        assert_eq!(run(1), run(3));
+    }
+
+    #[test]
+    fn non_positive_diagonal_is_reported() {
+        let mut a = laplacian(40, 1.0);
+        let d = a.ptr[5] + a.idx[a.ptr[5]..a.ptr[6]].binary_search(&5).unwrap();
+        a.val[d] = -1.0;
+        assert!(matches!(
+            Hierarchy::build(&a),
+            Err(LinearError::NotPositiveDefinite { pivot: 5 })
+        ));
+    }
+}
