@@ -3,7 +3,7 @@
 
 use std::f64::consts::PI;
 
-use super::{Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, jet_of};
+use super::{Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo};
 
 /// A surface of the built-in catalog.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -138,8 +138,13 @@ impl Surface for Builtin {
     fn position(&self, u: f64, v: f64) -> [f64; 3] {
         self.eval(u, v)
     }
+    /// Closed-form derivatives: each catalog surface is a product of a few
+    /// elementary functions whose derivatives are written out here (one
+    /// `tanh`, or one `sin`/`cos` pair per variable), about ten times cheaper
+    /// than the three hyper-dual passes of [`jet_of`] that user formulas use.
+    /// The test `closed_form_jets_match_hyper_duals` checks both agree.
     fn jet(&self, u: f64, v: f64) -> Jet {
-        jet_of(self, u, v)
+        closed_form_jet(*self, u, v)
     }
     fn info(&self) -> SurfaceInfo {
         let [pu, pv] = self.periodic_flags();
@@ -154,6 +159,99 @@ impl Surface for Builtin {
     }
 }
 
+/// x and its first and second derivatives for a catalog surface, by hand.
+fn closed_form_jet(b: Builtin, u: f64, v: f64) -> Jet {
+    const O: [f64; 3] = [0.0; 3];
+    match b {
+        Builtin::Plane => Jet {
+            x: [u, v, 0.0],
+            xu: [1.0, 0.0, 0.0],
+            xv: [0.0, 1.0, 0.0],
+            xuu: O,
+            xuv: O,
+            xvv: O,
+        },
+        Builtin::MonkeySaddle => Jet {
+            x: [u, v, u * u * u - 3.0 * u * u * v],
+            xu: [1.0, 0.0, 3.0 * u * u - 6.0 * u * v],
+            xv: [0.0, 1.0, -3.0 * u * u],
+            xuu: [0.0, 0.0, 6.0 * u - 6.0 * v],
+            xuv: [0.0, 0.0, -6.0 * u],
+            xvv: O,
+        },
+        Builtin::Table => {
+            // z = a tanh s, s = 80 (1/16 − du² − dv²)
+            let (du, dv) = (u - 0.5, v - 0.5);
+            let s = 80.0 * (1.0 / 16.0 - du * du - dv * dv);
+            // tanh s and sech² s from one expm1, accurate where tanh saturates
+            // (1 − tanh² would cancel there): m = e^{−2|s|} − 1.
+            let m = (-2.0 * s.abs()).exp_m1();
+            let t = (-m / (2.0 + m)).copysign(s);
+            let t1 = 4.0 * (1.0 + m) / ((2.0 + m) * (2.0 + m));
+            let t2 = -2.0 * t * t1;
+            let (su, sv, sss) = (-160.0 * du, -160.0 * dv, -160.0);
+            Jet {
+                x: [u, v, TABLE_A * t],
+                xu: [1.0, 0.0, TABLE_A * t1 * su],
+                xv: [0.0, 1.0, TABLE_A * t1 * sv],
+                xuu: [0.0, 0.0, TABLE_A * (t2 * su * su + t1 * sss)],
+                xuv: [0.0, 0.0, TABLE_A * t2 * su * sv],
+                xvv: [0.0, 0.0, TABLE_A * (t2 * sv * sv + t1 * sss)],
+            }
+        }
+        Builtin::Corrugated => {
+            let (su, cu) = u.sin_cos();
+            let (s3, c3) = (3.0 * v).sin_cos();
+            let (r, rv, rvv) = (4.0 + 0.5 * s3, 1.5 * c3, -4.5 * s3);
+            Jet {
+                x: [r * cu, r * su, v],
+                xu: [-r * su, r * cu, 0.0],
+                xv: [rv * cu, rv * su, 1.0],
+                xuu: [-r * cu, -r * su, 0.0],
+                xuv: [-rv * su, rv * cu, 0.0],
+                xvv: [rvv * cu, rvv * su, 0.0],
+            }
+        }
+        Builtin::Corkscrew | Builtin::Sphere => {
+            let (su, cu) = u.sin_cos();
+            let (sv, cv) = v.sin_cos();
+            let corkscrew = b == Builtin::Corkscrew;
+            Jet {
+                x: [cv * cu, cv * su, if corkscrew { sv + u } else { sv }],
+                xu: [-cv * su, cv * cu, if corkscrew { 1.0 } else { 0.0 }],
+                xv: [-sv * cu, -sv * su, cv],
+                xuu: [-cv * cu, -cv * su, 0.0],
+                xuv: [sv * su, -sv * cu, 0.0],
+                xvv: [-cv * cu, -cv * su, -sv],
+            }
+        }
+        Builtin::Torus => {
+            let (su, cu) = u.sin_cos();
+            let (sv, cv) = v.sin_cos();
+            let (r, rv, rvv) = (TORUS_RR * cv + TORUS_R, -TORUS_RR * sv, -TORUS_RR * cv);
+            Jet {
+                x: [r * cu, r * su, TORUS_RR * sv],
+                xu: [-r * su, r * cu, 0.0],
+                xv: [rv * cu, rv * su, TORUS_RR * cv],
+                xuu: [-r * cu, -r * su, 0.0],
+                xuv: [-rv * su, rv * cu, 0.0],
+                xvv: [rvv * cu, rvv * su, -TORUS_RR * sv],
+            }
+        }
+        Builtin::Cylinder => {
+            let (su, cu) = u.sin_cos();
+            Jet {
+                x: [cu, su, v],
+                xu: [-su, cu, 0.0],
+                xv: [0.0, 0.0, 1.0],
+                xuu: [-cu, -su, 0.0],
+                xuv: O,
+                xvv: O,
+            }
+        }
+    }
+}
+
 /// The whole built-in catalog, for listings.
 pub fn catalog() -> Vec<SurfaceInfo> {
     Builtin::ALL.iter().map(|b| b.info()).collect()
@@ -161,6 +259,7 @@ pub fn catalog() -> Vec<SurfaceInfo> {
 
 #[cfg(test)]
 mod tests {
+    use super::super::jet_of;
     use super::*;
 
     #[test]
@@ -197,6 +296,36 @@ mod tests {
         let sech2 = 1.0 / arg.cosh().powi(2);
         assert!((g[0] - 0.5 * sech2 * 80.0 * -2.0 * (u - 0.5)).abs() < 1e-12);
         assert!((g[1] - 0.5 * sech2 * 80.0 * -2.0 * (v - 0.5)).abs() < 1e-12);
+    }
+
+    /// The hand-written jets agree with three hyper-dual passes over the
+    /// same formula (`eval`), on a grid over each domain.
+    #[test]
+    fn closed_form_jets_match_hyper_duals() {
+        for b in Builtin::ALL {
+            let d = b.domain();
+            for i in 0..=12 {
+                for j in 0..=12 {
+                    let u = d.u0 + d.width() * i as f64 / 12.0;
+                    let v = d.v0 + d.height() * j as f64 / 12.0;
+                    let (got, want) = (b.jet(u, v), jet_of(&b, u, v));
+                    let parts = |j: &Jet| [j.x, j.xu, j.xv, j.xuu, j.xuv, j.xvv];
+                    for (k, (g, w)) in parts(&got).iter().zip(parts(&want)).enumerate() {
+                        for c in 0..3 {
+                            // hyper-duals lose ~1e-12 where tanh saturates (1 − tanh²)
+                            let tol = 1e-10 * w[c].abs().max(1.0);
+                            assert!(
+                                (g[c] - w[c]).abs() <= tol,
+                                "{} at ({u}, {v}), part {k}[{c}]: {} vs {}",
+                                b.name(),
+                                g[c],
+                                w[c]
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
