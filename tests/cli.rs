@@ -867,3 +867,33 @@ fn explicit_and_parametric_surfaces_match_the_builtin() {
         assert!(apart <= 1e-9, "{name}: nodes differ by {apart}");
     }
 }
+
+/// `beltrami bench` prints one header and one row a mesh, with its node and
+/// cell counts; `--linear-solver multigrid` works on a small mesh.
+#[test]
+fn bench_prints_one_row_a_mesh() {
+    let w = Work::new();
+    let out = w.run_ok(&[
+        "bench",
+        "--surface",
+        "corkscrew",
+        "--generate",
+        "structured:21x11",
+        "--generate",
+        "delaunay:300:1",
+        "--iterations",
+        "2",
+        "--linear-solver",
+        "multigrid",
+    ]);
+    let text = String::from_utf8(out.stdout).unwrap();
+    let rows: Vec<Vec<&str>> = text
+        .lines()
+        .map(|l| l.split_whitespace().collect())
+        .filter(|r: &Vec<&str>| r.first().is_some_and(|c| c.parse::<usize>().is_ok()))
+        .collect();
+    assert_eq!(rows.len(), 2, "{text}");
+    assert_eq!(rows[0][..3], ["231", "200", "2"], "{text}");
+    assert_eq!(rows[1][0], "300", "{text}");
+    assert!(text.lines().next().unwrap().contains("assembly"), "{text}");
+}

@@ -2,10 +2,10 @@
 
 use std::io::Write;
 
-use super::input::{load_mesh, load_surface, save_mesh, write_atomically};
+use super::input::{load_mesh, load_surface, parallelism, save_mesh, write_atomically};
 use super::{AdaptArgs, CliError};
 use crate::solver::generate::GenerateSpec;
-use crate::solver::{self, NoProgress, Parallelism, Params, SolveError};
+use crate::solver::{self, NoProgress, Params, SolveError};
 
 /// Maps a solver error to an exit code: what the input causes is exit 2.
 fn solve_error(e: SolveError) -> CliError {
@@ -41,10 +41,7 @@ pub fn run_adapt(args: &AdaptArgs) -> Result<(), CliError> {
         patience: args.patience,
         quadrature: args.quadrature.into(),
     };
-    let parallelism = match args.threads {
-        1 => Parallelism::Sequential,
-        n => Parallelism::Threads(n),
-    };
+    let parallelism = parallelism(args.threads);
     let adapted = solver::adapt_with_solver(
         &mesh,
         surface.as_ref(),

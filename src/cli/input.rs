@@ -4,11 +4,19 @@ use std::path::Path;
 
 use super::CliError;
 use crate::formats::json;
-use crate::solver::Mesh;
 use crate::solver::surface::{Surface, SurfaceSpec};
+use crate::solver::{Mesh, Parallelism};
 
 /// A surface from a built-in name, `@file.json`, or an inline JSON definition
 /// (`{"kind": …}`).
+/// `--threads N` as the solver takes it: 1 is sequential, 0 one thread per core.
+pub fn parallelism(threads: usize) -> Parallelism {
+    match threads {
+        1 => Parallelism::Sequential,
+        n => Parallelism::Threads(n),
+    }
+}
+
 pub fn load_surface(arg: &str) -> Result<Box<dyn Surface>, CliError> {
     let spec = if let Some(path) = arg.strip_prefix('@') {
         let text = std::fs::read(path)

@@ -1,5 +1,5 @@
 //! The command-line front end: `beltrami adapt`, `beltrami quality`,
-//! `beltrami surfaces`. A thin shell around [`crate::solver`] and
+//! `beltrami surfaces`, `beltrami bench`. A thin shell around [`crate::solver`] and
 //! [`crate::formats`].
 //!
 //! Exit codes: 0 success; 2 bad input (arguments, files, meshes, surfaces,
@@ -8,6 +8,7 @@
 //! invariant).
 
 mod adapt;
+mod bench;
 mod input;
 mod quality;
 mod serve;
@@ -41,6 +42,36 @@ pub enum Command {
     Surfaces,
     /// Run the HTTP service with its job workers.
     Serve(crate::config::ServeConfig),
+    /// Time the Picard iteration by phase on generated meshes: one table row a mesh.
+    Bench(BenchArgs),
+}
+
+/// `beltrami bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Surface: a catalog name or @surface.json.
+    #[arg(long, value_name = "NAME|@surface.json", default_value = "table")]
+    pub surface: String,
+    /// Meshes to time, as `adapt --generate` takes them; one row each.
+    #[arg(
+        long,
+        value_name = "SPEC",
+        default_values_t = [
+            "structured:101x101".to_string(),
+            "structured:317x317".to_string(),
+            "structured:1001x1001".to_string(),
+        ]
+    )]
+    pub generate: Vec<String>,
+    /// Picard iterations per mesh (stop rule `iterations`).
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    pub iterations: usize,
+    /// Solver threads (0: one per core).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub threads: usize,
+    /// Linear solver, as for `adapt`.
+    #[arg(long, value_enum, default_value_t = LinearSolverArg::Auto)]
+    pub linear_solver: LinearSolverArg,
 }
 
 /// Where the input mesh comes from.
@@ -269,6 +300,7 @@ where
         Command::Adapt(args) => adapt::run_adapt(&args),
         Command::Quality(args) => quality::run_quality(&args),
         Command::Serve(config) => serve::run_serve(&config),
+        Command::Bench(args) => bench::run_bench(&args),
         Command::Surfaces => {
             let list = crate::solver::surface::catalog();
             println!(
