@@ -134,65 +134,18 @@ impl Csr {
         }
     }
 
-    /// C = A B (Gustavson's row-by-row product, rows in parallel). Each row
-    /// sums its terms in the order of A's and B's rows, whatever the threads.
+    /// C = A B (Gustavson's row-by-row product, rows in parallel).
     pub fn multiply(&self, b: &Csr) -> Csr {
         assert_eq!(self.cols, b.rows);
-        let chunks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..self.rows.div_ceil(CHUNK))
-            .into_par_iter()
-            .map(|c| {
-                let rows = c * CHUNK..((c + 1) * CHUNK).min(self.rows);
-                let mut acc = vec![0.0f64; b.cols];
-                let mut seen = vec![false; b.cols];
-                let mut lens = Vec::with_capacity(rows.len());
-                let mut idx = Vec::new();
-                let mut val = Vec::new();
-                let mut cols: Vec<u32> = Vec::new();
-                for i in rows {
-                    cols.clear();
-                    let (ai, av) = self.row(i);
-                    for (&k, &a) in ai.iter().zip(av) {
-                        let (bi, bv) = b.row(k as usize);
-                        for (&j, &bb) in bi.iter().zip(bv) {
-                            let j = j as usize;
-                            if !seen[j] {
-                                seen[j] = true;
-                                cols.push(j as u32);
-                            }
-                            acc[j] += a * bb;
-                        }
-                    }
-                    cols.sort_unstable();
-                    for &j in &cols {
-                        idx.push(j);
-                        val.push(acc[j as usize]);
-                        acc[j as usize] = 0.0;
-                        seen[j as usize] = false;
-                    }
-                    lens.push(cols.len());
+        build_rows(self.rows, b.cols, |i, acc| {
+            let (ai, av) = self.row(i);
+            for (&k, &a) in ai.iter().zip(av) {
+                let (bi, bv) = b.row(k as usize);
+                for (&j, &bb) in bi.iter().zip(bv) {
+                    acc.add(j, a * bb);
                 }
-                (lens, idx, val)
-            })
-            .collect();
-        let nnz = chunks.iter().map(|c| c.1.len()).sum();
-        let mut ptr = Vec::with_capacity(self.rows + 1);
-        ptr.push(0);
-        let mut idx = Vec::with_capacity(nnz);
-        let mut val = Vec::with_capacity(nnz);
-        for (lens, ci, cv) in chunks {
-            for l in lens {
-                ptr.push(ptr.last().unwrap() + l);
             }
-            idx.extend_from_slice(&ci);
-            val.extend_from_slice(&cv);
-        }
-        Csr {
-            rows: self.rows,
-            cols: b.cols,
-            ptr,
-            idx,
-            val,
-        }
+        })
     }
 
     /// The lower triangle in compressed columns, for a symmetric matrix: row i
@@ -220,6 +173,100 @@ impl Csr {
             values,
         )
     }
+}
+
+/// A dense accumulator for one row of a sparse product: the columns touched
+/// in order of first touch, and their sums.
+struct RowAcc {
+    sum: Vec<f64>,
+    seen: Vec<bool>,
+    cols: Vec<u32>,
+}
+
+impl RowAcc {
+    #[inline]
+    fn add(&mut self, j: u32, v: f64) {
+        let k = j as usize;
+        if !self.seen[k] {
+            self.seen[k] = true;
+            self.cols.push(j);
+        }
+        self.sum[k] += v;
+    }
+}
+
+/// A sparse matrix built row by row: `row(i, acc)` adds the terms of row i
+/// into `acc` (in an order that depends on i alone). Rows are built in
+/// parallel by fixed chunks, each with its own accumulator, then joined in
+/// order, so the result is the same for any number of threads; columns are
+/// sorted within each row.
+fn build_rows<F>(rows: usize, cols: usize, row: F) -> Csr
+where
+    F: Fn(usize, &mut RowAcc) + Sync,
+{
+    let chunks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..rows.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let range = c * CHUNK..((c + 1) * CHUNK).min(rows);
+            let mut acc = RowAcc {
+                sum: vec![0.0; cols],
+                seen: vec![false; cols],
+                cols: Vec::new(),
+            };
+            let mut lens = Vec::with_capacity(range.len());
+            let (mut idx, mut val) = (Vec::new(), Vec::new());
+            for i in range {
+                acc.cols.clear();
+                row(i, &mut acc);
+                acc.cols.sort_unstable();
+                for &j in &acc.cols {
+                    idx.push(j);
+                    val.push(acc.sum[j as usize]);
+                    acc.sum[j as usize] = 0.0;
+                    acc.seen[j as usize] = false;
+                }
+                lens.push(acc.cols.len());
+            }
+            (lens, idx, val)
+        })
+        .collect();
+    let nnz = chunks.iter().map(|c| c.1.len()).sum();
+    let mut ptr = Vec::with_capacity(rows + 1);
+    ptr.push(0);
+    let mut idx = Vec::with_capacity(nnz);
+    let mut val = Vec::with_capacity(nnz);
+    for (lens, ci, cv) in chunks {
+        for l in lens {
+            ptr.push(ptr.last().unwrap() + l);
+        }
+        idx.extend_from_slice(&ci);
+        val.extend_from_slice(&cv);
+    }
+    Csr {
+        rows,
+        cols,
+        ptr,
+        idx,
+        val,
+    }
+}
+
+/// The Galerkin product R A P, row by row without forming A P: row I sums
+/// R_Ii a_ij P_jJ over the fine rows i of R's row I.
+fn galerkin(r: &Csr, a: &Csr, p: &Csr) -> Csr {
+    build_rows(r.rows, p.cols, |ci, acc| {
+        let (ri, rv) = r.row(ci);
+        for (&i, &w) in ri.iter().zip(rv) {
+            let (ai, av) = a.row(i as usize);
+            for (&j, &v) in ai.iter().zip(av) {
+                let wv = w * v;
+                let (pi, pv) = p.row(j as usize);
+                for (&cj, &q) in pi.iter().zip(pv) {
+                    acc.add(cj, wv * q);
+                }
+            }
+        }
+    })
 }
 
 /// Σ x_i y_i over fixed-size chunks added in order: the same result for any
@@ -376,39 +423,25 @@ fn aggregate(a: &Csr, theta: f64) -> (Vec<u32>, usize) {
     (agg, count as usize)
 }
 
-/// The smoothed prolongator P = (I − ω D⁻¹A) P̂ for the aggregates `agg`.
+/// The smoothed prolongator P = (I − ω D⁻¹A) P̂ for the aggregates `agg`,
+/// row by row: P_iJ = Σ_j (δ_ij − ω a_ij / a_ii) P̂_jJ, where P̂ has one entry
+/// per row (1/√|aggregate| in the column of j's aggregate).
 fn prolongator(a: &Csr, agg: &[u32], count: usize, dinv: &[f64], rho: f64) -> Csr {
-    let n = a.rows;
     let mut size = vec![0usize; count];
     for &g in agg {
         size[g as usize] += 1;
     }
-    let tentative = Csr {
-        rows: n,
-        cols: count,
-        ptr: (0..=n).collect(),
-        idx: agg.to_vec(),
-        val: agg
-            .iter()
-            .map(|&g| 1.0 / (size[g as usize] as f64).sqrt())
-            .collect(),
-    };
+    let scale: Vec<f64> = size.iter().map(|&s| 1.0 / (s as f64).sqrt()).collect();
     let omega = 4.0 / (3.0 * rho);
-    let mut s = a.clone();
-    s.val.par_chunks_mut(CHUNK).enumerate().for_each(|(c, vs)| {
-        // entries, not rows, are chunked here: find each entry's row
-        let start = c * CHUNK;
-        let mut i = a.ptr.partition_point(|&p| p <= start) - 1;
-        for (k, v) in vs.iter_mut().enumerate() {
-            let e = start + k;
-            while a.ptr[i + 1] <= e {
-                i += 1;
-            }
-            let delta = if a.idx[e] as usize == i { 1.0 } else { 0.0 };
-            *v = delta - omega * dinv[i] * *v;
+    build_rows(a.rows, count, |i, acc| {
+        let (ai, av) = a.row(i);
+        let w = omega * dinv[i];
+        for (&j, &v) in ai.iter().zip(av) {
+            let delta = if j as usize == i { 1.0 } else { 0.0 };
+            let g = agg[j as usize];
+            acc.add(g, (delta - w * v) * scale[g as usize]);
         }
-    });
-    s.multiply(&tentative)
+    })
 }
 
 /// One level below the finest: its operator and how to reach it.
@@ -459,11 +492,10 @@ impl Hierarchy {
     /// Full setup for `a` (symmetric positive definite): strength,
     /// aggregation, prolongators, Galerkin products, coarse factor.
     pub fn build(a: &Csr) -> Result<Self, LinearError> {
-        let mut levels = vec![];
+        let mut levels: Vec<Level> = vec![];
         let mut smoothers = vec![];
-        let mut current: Option<Csr> = None;
         loop {
-            let op = current.as_ref().unwrap_or(a);
+            let op = levels.last().map_or(a, |l| &l.coarse);
             if op.rows <= COARSE_SIZE || levels.len() + 1 >= MAX_LEVELS {
                 break;
             }
@@ -477,16 +509,11 @@ impl Hierarchy {
             let (_, bound) = gershgorin(op)?;
             let p = prolongator(op, &agg, count, &dinv, rho);
             let r = p.transpose();
-            let coarse = r.multiply(&op.multiply(&p));
+            let coarse = galerkin(&r, op, &p);
             smoothers.push(Smoother { dinv, rho, bound });
-            levels.push(Level {
-                p,
-                r,
-                coarse: coarse.clone(),
-            });
-            current = Some(coarse);
+            levels.push(Level { p, r, coarse });
         }
-        let last = current.as_ref().unwrap_or(a);
+        let last = levels.last().map_or(a, |l| &l.coarse);
         let (pattern, values) = last.lower_pattern();
         let mut chol = Cholesky::analyse(pattern, faer::Par::Seq)?;
         chol.factorize(&values)?;
@@ -525,14 +552,16 @@ impl Hierarchy {
     /// products R A P, the smoothers and the coarse factor for the new `a`
     /// (same pattern as at [`Hierarchy::build`]).
     pub fn refresh(&mut self, a: &Csr) -> Result<(), LinearError> {
-        let mut op = a.clone();
-        for (l, level) in self.levels.iter_mut().enumerate() {
-            let (dinv, rho) = jacobi_bound(&op)?;
-            let (_, bound) = gershgorin(&op)?;
+        for l in 0..self.levels.len() {
+            let (done, rest) = self.levels.split_at_mut(l);
+            let op = done.last().map_or(a, |d| &d.coarse);
+            let (dinv, rho) = jacobi_bound(op)?;
+            let (_, bound) = gershgorin(op)?;
             self.smoothers[l] = Smoother { dinv, rho, bound };
-            level.coarse = level.r.multiply(&op.multiply(&level.p));
-            op = level.coarse.clone();
+            let level = &mut rest[0];
+            level.coarse = galerkin(&level.r, op, &level.p);
         }
+        let op = self.levels.last().map_or(a, |l| &l.coarse);
         let (_, values) = op.lower_pattern();
         self.coarse.factorize(&values)
     }
@@ -641,48 +670,55 @@ fn residual(a: &Csr, b: &[f64], x: &[f64], r: &mut [f64]) {
 /// Chebyshev iteration (Saad, *Iterative Methods for Sparse Linear Systems*,
 /// Alg. 12.1) for A x = b preconditioned by D⁻¹, on the interval [ρ/30, ρ] of
 /// D⁻¹A's spectrum, [`CHEBYSHEV_DEGREE`] steps from `w.x` (known zero when
-/// `from_zero`, which saves one product).
+/// `from_zero`, which saves one product). Each step is one fused pass that
+/// forms the preconditioned residual and the new direction d, and one that
+/// adds d to x.
 fn chebyshev(a: &Csr, s: &Smoother, w: &mut Work, from_zero: bool) {
     let (lo, hi) = (s.rho / 30.0, s.rho);
     let theta = 0.5 * (hi + lo);
     let delta = 0.5 * (hi - lo);
     let sigma = theta / delta;
     let mut rho_old = 1.0 / sigma;
-    let Work { x, b, r, d } = w;
+    let Work { x, b, d, .. } = w;
     let dinv = &s.dinv;
-    // r = D⁻¹ (b − A x), d = r / θ
+    // d = D⁻¹ (b − A x) / θ
     if from_zero {
-        r.par_iter_mut()
+        x.par_iter_mut()
             .zip(b.par_iter().zip(dinv.par_iter()))
             .with_min_len(CHUNK)
-            .for_each(|(ri, (bi, di))| *ri = di * bi);
+            .for_each(|(xi, (bi, di))| *xi = di * bi / theta);
+        if CHEBYSHEV_DEGREE > 1 {
+            d.copy_from_slice(x);
+        }
     } else {
-        residual(a, b, x, r);
-        r.par_iter_mut()
-            .zip(dinv.par_iter())
-            .with_min_len(CHUNK)
-            .for_each(|(ri, di)| *ri *= di);
+        smooth_step(a, dinv, b, x, d, 0.0, 1.0 / theta);
+        add_into(x, d);
     }
-    d.par_iter_mut()
-        .zip(r.par_iter())
-        .with_min_len(CHUNK)
-        .for_each(|(di, ri)| *di = ri / theta);
     // empty for degree 1 (damped Jacobi)
     #[allow(clippy::reversed_empty_ranges)]
     for _ in 1..CHEBYSHEV_DEGREE {
-        x.par_iter_mut()
-            .zip(d.par_iter())
-            .with_min_len(CHUNK)
-            .for_each(|(xi, di)| *xi += di);
-        residual(a, b, x, r);
         let rho = 1.0 / (2.0 * sigma - rho_old);
-        let (c1, c2) = (rho * rho_old, 2.0 * rho / delta);
-        d.par_iter_mut()
-            .zip(r.par_iter().zip(dinv.par_iter()))
-            .with_min_len(CHUNK)
-            .for_each(|(di, (ri, dd))| *di = c1 * *di + c2 * dd * ri);
+        smooth_step(a, dinv, b, x, d, rho * rho_old, 2.0 * rho / delta);
+        add_into(x, d);
         rho_old = rho;
     }
+}
+
+/// d = c1 d + c2 D⁻¹ (b − A x), one pass over A.
+fn smooth_step(a: &Csr, dinv: &[f64], b: &[f64], x: &[f64], d: &mut [f64], c1: f64, c2: f64) {
+    d.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ds)| {
+        for (k, di) in ds.iter_mut().enumerate() {
+            let i = c * CHUNK + k;
+            let (idx, val) = a.row(i);
+            let ax: f64 = idx.iter().zip(val).map(|(&j, &v)| v * x[j as usize]).sum();
+            let r = dinv[i] * (b[i] - ax);
+            *di = if c1 == 0.0 { c2 * r } else { c1 * *di + c2 * r };
+        }
+    });
+}
+
+/// x += d.
+fn add_into(x: &mut [f64], d: &[f64]) {
     x.par_iter_mut()
         .zip(d.par_iter())
         .with_min_len(CHUNK)
@@ -727,15 +763,24 @@ pub fn pcg(
             return Err(CgFailure::Breakdown { iteration: it });
         }
         let alpha = rz / pq;
-        x.par_iter_mut()
-            .zip(p.par_iter())
-            .with_min_len(CHUNK)
-            .for_each(|(xi, pi)| *xi += alpha * pi);
-        r.par_iter_mut()
-            .zip(q.par_iter())
-            .with_min_len(CHUNK)
-            .for_each(|(ri, qi)| *ri -= alpha * qi);
-        norm = dot(&r, &r).sqrt();
+        // x += α p, r −= α q and ‖r‖² in one pass, summed by fixed chunks
+        norm = x
+            .par_chunks_mut(CHUNK)
+            .zip(r.par_chunks_mut(CHUNK))
+            .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
+            .map(|((xs, rs), (ps, qs))| {
+                let mut sum = 0.0;
+                for (((xi, ri), pi), qi) in xs.iter_mut().zip(rs.iter_mut()).zip(ps).zip(qs) {
+                    *xi += alpha * pi;
+                    *ri -= alpha * qi;
+                    sum += *ri * *ri;
+                }
+                sum
+            })
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum::<f64>()
+            .sqrt();
         if norm <= target {
             return Ok(it);
         }

@@ -354,7 +354,8 @@ pub struct ReducedSystem {
     nodes: Vec<usize>,
     /// Reduced index of each node (usize::MAX for fixed nodes).
     index: Vec<usize>,
-    /// Full-K slots summed into each stored entry (see [`Entries`]).
+    /// Full-K slots summed into each stored entry (see [`Entries`]); no
+    /// starts when every entry has exactly one slot.
     slot_start: Vec<u32>,
     slots: Vec<u32>,
     /// Lower-pattern values (direct path; the multigrid matrix holds its own).
@@ -421,8 +422,12 @@ impl ReducedSystem {
         }
         let multigrid = solver.multigrid(count);
         // direct: column J of the lower pattern; multigrid: row J of all of K_ff
-        let e = reduced_entries(asm, &index, &node_start, &nodes, !multigrid);
+        let mut e = reduced_entries(asm, &index, &node_start, &nodes, !multigrid);
         let entries = e.slot_start.len() - 1;
+        if e.slots.len() == entries {
+            // one slot per entry (no seam pair): the table of starts is the identity
+            e.slot_start = vec![];
+        }
         let (method, values) = if multigrid {
             let matrix = Csr {
                 rows: count,
@@ -618,6 +623,9 @@ impl ReducedSystem {
         }
         let (slot_start, slots) = (&self.slot_start, &self.slots);
         let refill = |e: usize| -> f64 {
+            if slot_start.is_empty() {
+                return asm.value(slots[e] as usize);
+            }
             slots[slot_start[e] as usize..slot_start[e + 1] as usize]
                 .iter()
                 .map(|&s| asm.value(s as usize))
