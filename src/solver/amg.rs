@@ -311,8 +311,15 @@ pub const RHO_SAFETY: f64 = 1.1;
 /// keeps the estimate above it; the Gershgorin bound alone overestimates
 /// ρ by up to a third on bilinear elements (2 vs 1.5 on a uniform grid), which
 /// costs about two CG iterations in three (measured at 10⁶ nodes: 9 vs 7).
-fn jacobi_bound(a: &Csr) -> Result<(Vec<f64>, f64), LinearError> {
+///
+/// With `safe`, the Gershgorin bound itself: a true upper bound, for meshes
+/// whose largest eigenvectors are local (a few badly shaped cells of an
+/// unstructured mesh) and escape the power iteration.
+fn jacobi_bound(a: &Csr, safe: bool) -> Result<(Vec<f64>, f64), LinearError> {
     let (dinv, bound) = gershgorin(a)?;
+    if safe {
+        return Ok((dinv, bound));
+    }
     let n = a.rows;
     let mut x: Vec<f64> = (0..n)
         .map(|i| 1.0 + ((i.wrapping_mul(7919) % 1009) as f64) / 1009.0)
@@ -478,6 +485,10 @@ pub struct Hierarchy {
     smoothers: Vec<Smoother>,
     coarse: Cholesky,
     work: Vec<Work>,
+    /// Smoothers use the Gershgorin bound, a true upper bound of ρ(D⁻¹A),
+    /// rather than the sharper power-iteration estimate: then every smoother
+    /// is convergent and the V-cycle is SPD for any SPD matrix.
+    pub safe: bool,
 }
 
 impl std::fmt::Debug for Hierarchy {
@@ -491,7 +502,10 @@ impl std::fmt::Debug for Hierarchy {
 impl Hierarchy {
     /// Full setup for `a` (symmetric positive definite): strength,
     /// aggregation, prolongators, Galerkin products, coarse factor.
-    pub fn build(a: &Csr) -> Result<Self, LinearError> {
+    ///
+    /// `safe` takes the Gershgorin bound of ρ(D⁻¹A) instead of the
+    /// power-iteration estimate (see [`Hierarchy::safe`]).
+    pub fn build(a: &Csr, safe: bool) -> Result<Self, LinearError> {
         let mut levels: Vec<Level> = vec![];
         let mut smoothers = vec![];
         loop {
@@ -505,7 +519,7 @@ impl Hierarchy {
             if count * 10 > op.rows * 9 || count == 0 {
                 break;
             }
-            let (dinv, rho) = jacobi_bound(op)?;
+            let (dinv, rho) = jacobi_bound(op, safe)?;
             let (_, bound) = gershgorin(op)?;
             let p = prolongator(op, &agg, count, &dinv, rho);
             let r = p.transpose();
@@ -522,6 +536,7 @@ impl Hierarchy {
             smoothers,
             coarse: chol,
             work: vec![],
+            safe,
         };
         h.work = h
             .sizes()
@@ -555,7 +570,7 @@ impl Hierarchy {
         for l in 0..self.levels.len() {
             let (done, rest) = self.levels.split_at_mut(l);
             let op = done.last().map_or(a, |d| &d.coarse);
-            let (dinv, rho) = jacobi_bound(op)?;
+            let (dinv, rho) = jacobi_bound(op, self.safe)?;
             let (_, bound) = gershgorin(op)?;
             self.smoothers[l] = Smoother { dinv, rho, bound };
             let level = &mut rest[0];
@@ -845,7 +860,7 @@ mod tests {
     #[test]
     fn galerkin_operator_is_symmetric_and_coarsens() {
         let a = laplacian(60, 1.0);
-        let h = Hierarchy::build(&a).unwrap();
+        let h = Hierarchy::build(&a, false).unwrap();
         let sizes = h.sizes();
         assert!(sizes.len() >= 2, "{sizes:?}");
         assert!(sizes.windows(2).all(|w| w[1] * 2 < w[0]), "{sizes:?}");
@@ -865,7 +880,7 @@ mod tests {
         for n in [40, 160] {
             for eps in [1.0, 0.05] {
                 let a = laplacian(n, eps);
-                let mut h = Hierarchy::build(&a).unwrap();
+                let mut h = Hierarchy::build(&a, false).unwrap();
                 let xs: Vec<f64> = (0..n * n).map(|k| ((k * 37 % 101) as f64).sin()).collect();
                 let mut b = vec![0.0; n * n];
                 a.spmv(&xs, &mut b);
@@ -888,7 +903,7 @@ mod tests {
     #[test]
     fn warm_start_at_the_solution_takes_no_iteration() {
         let a = laplacian(50, 1.0);
-        let mut h = Hierarchy::build(&a).unwrap();
+        let mut h = Hierarchy::build(&a, false).unwrap();
         let xs: Vec<f64> = (0..2500).map(|k| k as f64 / 2500.0).collect();
         let mut b = vec![0.0; 2500];
         a.spmv(&xs, &mut b);
@@ -901,13 +916,15 @@ mod tests {
     #[test]
     fn refresh_keeps_the_pattern_and_tracks_new_values() {
         let a = laplacian(50, 1.0);
-        let mut h = Hierarchy::build(&a).unwrap();
+        let mut h = Hierarchy::build(&a, false).unwrap();
         let b2 = laplacian(50, 0.3);
         h.refresh(&b2).unwrap();
-        let fresh = Hierarchy::build(&b2).unwrap();
+        let fresh = Hierarchy::build(&b2, false).unwrap();
         // same aggregates ⇒ same pattern; values follow the new matrix
         assert_eq!(h.levels[0].coarse.idx.len(), h.levels[0].coarse.val.len());
-        assert!(h.levels[0].coarse.val != Hierarchy::build(&a).unwrap().levels[0].coarse.val);
+        assert!(
+            h.levels[0].coarse.val != Hierarchy::build(&a, false).unwrap().levels[0].coarse.val
+        );
         assert!(!fresh.levels.is_empty());
     }
 
@@ -921,7 +938,7 @@ mod tests {
                 .build()
                 .unwrap()
                 .install(|| {
-                    let mut h = Hierarchy::build(&a).unwrap();
+                    let mut h = Hierarchy::build(&a, false).unwrap();
                     let mut x = vec![0.0; a.rows];
                     let used = pcg(&a, &mut h, &b, &mut x, 1e-9, 100).unwrap();
                     (used, x.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
@@ -936,7 +953,7 @@ mod tests {
         let d = a.ptr[5] + a.idx[a.ptr[5]..a.ptr[6]].binary_search(&5).unwrap();
         a.val[d] = -1.0;
         assert!(matches!(
-            Hierarchy::build(&a),
+            Hierarchy::build(&a, false),
             Err(LinearError::NotPositiveDefinite { pivot: 5 })
         ));
     }

@@ -311,6 +311,9 @@ enum Method {
         /// first solve after the last full setup.
         last: Upkeep,
         baseline: usize,
+        /// A solve broke down with the estimated smoother bounds: from then
+        /// on the hierarchy uses the safe ones.
+        safe: bool,
     },
 }
 
@@ -343,8 +346,10 @@ enum Upkeep {
 /// solve needs clearly more iterations than the first one after the last
 /// setup (more than baseline + max(2, baseline/2)), the next solve first
 /// refreshes the Galerkin products, and if that does not bring the count
-/// back, sets the hierarchy up anew. A solve that fails with a kept
-/// hierarchy is retried once with a fresh one before the error is returned.
+/// back, sets the hierarchy up anew. A solve that fails is retried once with
+/// a fresh hierarchy (with the safe smoother bounds of [`Hierarchy::safe`]
+/// after a breakdown, or when the failed one was fresh) before the error is
+/// returned; the safe bounds then stay for the rest of the run.
 pub struct ReducedSystem {
     /// The coordinates (0 = u, 1 = v) this system solves for.
     pub coords: Vec<usize>,
@@ -443,6 +448,7 @@ impl ReducedSystem {
                     pending: Upkeep::Rebuild,
                     last: Upkeep::Rebuild,
                     baseline: 0,
+                    safe: false,
                 },
                 vec![],
             )
@@ -723,6 +729,7 @@ impl ReducedSystem {
             pending,
             last,
             baseline,
+            safe,
         } = &mut self.method
         else {
             unreachable!("solve_multigrid on a direct system")
@@ -737,7 +744,7 @@ impl ReducedSystem {
             };
             match upkeep {
                 Upkeep::Rebuild => {
-                    *hierarchy = Some(Box::new(Hierarchy::build(matrix)?));
+                    *hierarchy = Some(Box::new(Hierarchy::build(matrix, *safe)?));
                     self.stats.multigrid_setups += 1;
                 }
                 Upkeep::Refresh => {
@@ -795,8 +802,13 @@ impl ReducedSystem {
                     }
                     return Ok(());
                 }
-                Some(_) if upkeep != Upkeep::Rebuild && !retried => {
+                Some(f) if !retried => {
+                    // a kept hierarchy may have aged; a breakdown with fresh
+                    // estimated bounds means the estimate missed local modes
                     retried = true;
+                    if upkeep == Upkeep::Rebuild || matches!(f, CgFailure::Breakdown { .. }) {
+                        *safe = true;
+                    }
                     *pending = Upkeep::Rebuild;
                     x.copy_from_slice(&start);
                 }

@@ -473,6 +473,29 @@ mod tests {
         assert!(diff < 1e-8, "multigrid vs direct: {diff}");
     }
 
+    /// On a random Delaunay mesh (cells of every shape) multigrid CG still
+    /// gives Cholesky's iterates: where the estimated smoother bounds let CG
+    /// break down, the solve is redone with the safe ones.
+    #[test]
+    fn multigrid_agrees_with_cholesky_on_delaunay_triangles() {
+        let mesh = generate::delaunay(&Builtin::Corkscrew.domain(), 3000, 1).unwrap();
+        let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, 4);
+        let run = |solver| {
+            super::super::adapt_with_solver(
+                &mesh,
+                &Builtin::Corkscrew,
+                &p,
+                Parallelism::Threads(2),
+                solver,
+                &mut NoProgress,
+            )
+            .unwrap()
+        };
+        let (direct, mg) = (run(LinearSolver::Direct), run(LinearSolver::Multigrid));
+        let diff = max_moved(&direct.mesh.uv, &mg.mesh.uv);
+        assert!(diff < 1e-8, "multigrid vs direct: {diff}");
+    }
+
     /// A jittered plane grid with folded cells comes out unfolded and nearly
     /// uniform (planar untangling, convex domain, fixed boundary).
     #[test]
