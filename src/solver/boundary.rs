@@ -190,6 +190,13 @@ pub enum LinearSolver {
     /// 1001² 5.2 s (the factor has 148 M entries) / about 0.7 s. The two
     /// meet near 3 × 10⁴ unknowns;
     /// below, the exact factor (and its 1e-13 residual) costs nothing extra.
+    ///
+    /// Meshes with triangles stay on Cholesky at every size for now: on
+    /// random Delaunay meshes (corkscrew) the Jacobi smoother with the
+    /// estimated bound lets CG break down, and with the safe Gershgorin
+    /// bound CG needs 28 iterations a solve at 10⁵ nodes and 72 at 10⁶, where
+    /// the linear phase took 24 s an iteration against Cholesky's 11 s.
+    /// [`super::picard`] applies this rule, since it knows the cells.
     #[default]
     Auto,
     /// Always sparse Cholesky (with CG on a stale factor).

@@ -19,9 +19,11 @@
 //! ([`super::amg`]) costs O(n) per iteration with a count that hardly grows
 //! (7–11 per solve from 10⁴ to 10⁶ nodes, warm-started). The two meet near
 //! 3 × 10⁴ unknowns (the figures are in [`super::boundary::LinearSolver`]):
-//! above [`super::boundary::DIRECT_MAX_UNKNOWNS`] the reduced systems use
-//! multigrid CG, below it this factorisation, reused as a CG preconditioner
-//! over Picard iterations, which is exact to 1e-13 and as fast there.
+//! above [`super::boundary::DIRECT_MAX_UNKNOWNS`] the reduced systems of
+//! quadrilateral meshes use multigrid CG, below it (and on meshes with
+//! triangles, see [`super::boundary::LinearSolver::Auto`]) this
+//! factorisation, reused as a CG preconditioner over Picard iterations,
+//! which is exact to 1e-13 and as fast there.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{

@@ -39,7 +39,7 @@ use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
 use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem};
-use super::mesh::{Mesh, Topology, is_folded};
+use super::mesh::{Cell, Mesh, Topology, is_folded};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
 use super::target_metric::reference_positions;
@@ -186,6 +186,13 @@ pub(super) fn run(
         surface.periodic(),
     );
     let mut asm = Assembly::new(mesh, params.quadrature);
+    // see LinearSolver::Auto: multigrid is chosen for quadrilateral meshes only
+    let solver = match solver {
+        LinearSolver::Auto if mesh.cells.iter().any(|c| matches!(c, Cell::Tri(_))) => {
+            LinearSolver::Direct
+        }
+        s => s,
+    };
     let mut systems = if constraints.same_for_both() {
         vec![ReducedSystem::new(
             &asm,
