@@ -1,5 +1,6 @@
 //! The command-line front end: `beltrami adapt`, `beltrami quality`,
-//! `beltrami surfaces`, `beltrami serve`, `beltrami render`, `beltrami repro`. A thin shell around [`crate::solver`] and
+//! `beltrami surfaces`, `beltrami serve`, `beltrami worker`, `beltrami render`,
+//! `beltrami repro`, `beltrami bench`. A thin shell around [`crate::solver`] and
 //! [`crate::formats`].
 //!
 //! Exit codes: 0 success; 2 bad input (arguments, files, meshes, surfaces,
@@ -8,6 +9,7 @@
 //! invariant).
 
 mod adapt;
+mod bench;
 mod input;
 mod quality;
 mod render;
@@ -51,6 +53,8 @@ pub enum Command {
     /// Reproduce the paper's tables and figures.
     #[command(subcommand)]
     Repro(repro::ReproCommand),
+    /// Time the Picard iteration by phase on generated meshes: one table row a mesh.
+    Bench(BenchArgs),
 }
 
 #[derive(Debug, Args)]
@@ -76,6 +80,34 @@ pub struct RenderArgs {
     /// Caption label before the quality numbers.
     #[arg(long, value_name = "TEXT")]
     pub title: Option<String>,
+}
+
+/// `beltrami bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Surface: a catalog name or @surface.json.
+    #[arg(long, value_name = "NAME|@surface.json", default_value = "table")]
+    pub surface: String,
+    /// Meshes to time, as `adapt --generate` takes them; one row each.
+    #[arg(
+        long,
+        value_name = "SPEC",
+        default_values_t = [
+            "structured:101x101".to_string(),
+            "structured:317x317".to_string(),
+            "structured:1001x1001".to_string(),
+        ]
+    )]
+    pub generate: Vec<String>,
+    /// Picard iterations per mesh (stop rule `iterations`).
+    #[arg(long, value_name = "N", default_value_t = 5)]
+    pub iterations: usize,
+    /// Solver threads (0: one per core).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub threads: usize,
+    /// Linear solver, as for `adapt`.
+    #[arg(long, value_enum, default_value_t = LinearSolverArg::Auto)]
+    pub linear_solver: LinearSolverArg,
 }
 
 /// Where the input mesh comes from.
@@ -132,6 +164,10 @@ pub struct AdaptArgs {
     /// Solver threads (0: one per core).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub threads: usize,
+    /// Linear solver: sparse Cholesky for small systems and multigrid CG for
+    /// large ones (auto), or either always.
+    #[arg(long, value_enum, default_value_t = LinearSolverArg::Auto)]
+    pub linear_solver: LinearSolverArg,
     /// Output mesh, by extension: .glb, .gltf (buffers embedded), else the JSON mesh format.
     #[arg(short = 'o', long = "output", value_name = "OUT.json|OUT.glb|OUT.gltf")]
     pub output: PathBuf,
@@ -222,6 +258,24 @@ impl From<QuadratureArg> for Quadrature {
     }
 }
 
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum LinearSolverArg {
+    Auto,
+    Direct,
+    Multigrid,
+}
+
+impl From<LinearSolverArg> for crate::solver::LinearSolver {
+    fn from(s: LinearSolverArg) -> Self {
+        use crate::solver::LinearSolver as L;
+        match s {
+            LinearSolverArg::Auto => L::Auto,
+            LinearSolverArg::Direct => L::Direct,
+            LinearSolverArg::Multigrid => L::Multigrid,
+        }
+    }
+}
+
 /// A failure of a command, with the exit code it maps to.
 #[derive(Debug, thiserror::Error)]
 pub enum CliError {
@@ -285,6 +339,7 @@ where
         Command::Worker(config) => serve::run_worker(config),
         Command::Render(args) => render::run_render(&args),
         Command::Repro(cmd) => repro::run_repro(&cmd),
+        Command::Bench(args) => bench::run_bench(&args),
         Command::Surfaces => {
             let list = crate::solver::surface::catalog();
             println!(
