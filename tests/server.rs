@@ -93,6 +93,14 @@ impl Server {
             .unwrap()
     }
 
+    async fn get(&self, path: &str) -> reqwest::Response {
+        self.client.get(self.url(path)).send().await.unwrap()
+    }
+
+    async fn delete(&self, path: &str) -> reqwest::Response {
+        self.client.delete(self.url(path)).send().await.unwrap()
+    }
+
     async fn get_json(&self, path: &str) -> (u16, Value) {
         let r = self.client.get(self.url(path)).send().await.unwrap();
         let status = r.status().as_u16();
@@ -179,12 +187,7 @@ async fn json_job_end_to_end_with_every_result_format(store: Store) {
     assert_eq!(job["mesh"]["nodes"], 231);
 
     // the same adaptation run directly gives the same mesh
-    let r = s
-        .client
-        .get(s.url(&format!("/v1/jobs/{id}/result")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/v1/jobs/{id}/result")).await;
     assert_eq!(r.headers()["content-type"], "application/json");
     let result = beltrami::formats::json::decode(&r.bytes().await.unwrap()).unwrap();
     let surface = beltrami::solver::surface::Builtin::Corkscrew;
@@ -288,46 +291,21 @@ async fn cancel_running_then_delete(store: Store) {
     assert_eq!(v["cancel_requested"], true);
     let job = s.finished(&id).await;
     assert_eq!(job["status"], "cancelled", "{job}");
-    let r = s
-        .client
-        .get(s.url(&format!("/v1/jobs/{id}/result")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/v1/jobs/{id}/result")).await;
     assert_problem(r, 409, "cancelled").await;
     assert_problem(cancel(&id).await.unwrap(), 409, "cannot be cancelled").await;
-    let r = s
-        .client
-        .delete(s.url(&format!("/v1/jobs/{id}")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.delete(&format!("/v1/jobs/{id}")).await;
     assert_eq!(r.status(), 204);
-    let r = s
-        .client
-        .get(s.url(&format!("/v1/jobs/{id}")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/v1/jobs/{id}")).await;
     assert_problem(r, 404, &id).await;
 
     // deleting a running job stops it and leaves nothing behind
     let id = s.submit(&long()).await;
     s.wait_job(&id, Duration::from_secs(60), |j| j["status"] == "running")
         .await;
-    let r = s
-        .client
-        .delete(s.url(&format!("/v1/jobs/{id}")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.delete(&format!("/v1/jobs/{id}")).await;
     assert_eq!(r.status(), 204);
-    let r = s
-        .client
-        .get(s.url(&format!("/v1/jobs/{id}")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/v1/jobs/{id}")).await;
     assert_problem(r, 404, &id).await;
     // the worker is free again
     let small = s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
@@ -362,19 +340,9 @@ async fn full_queue_answers_503_with_retry_after(store: Store) {
     assert_eq!(job["status"], "cancelled");
     s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
     // result before the end
-    let r = s
-        .client
-        .get(s.url(&format!("/v1/jobs/{running}/result")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/v1/jobs/{running}/result")).await;
     assert_problem(r, 409, "running").await;
-    let r = s
-        .client
-        .delete(s.url(&format!("/v1/jobs/{running}")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.delete(&format!("/v1/jobs/{running}")).await;
     assert_eq!(r.status(), 204);
     s.stop().await;
 }
@@ -437,12 +405,7 @@ async fn bad_inputs_get_problems_and_the_server_stays_healthy(store: Store) {
     let big = vec![b' '; 200 * 1024];
     assert_problem(post_raw("application/json", big).await, 413, "limit").await;
     // unknown job, unknown route, wrong method
-    let r = s
-        .client
-        .get(s.url("/v1/jobs/no-such-job"))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get("/v1/jobs/no-such-job").await;
     assert_problem(r, 404, "no-such-job").await;
     let r = s.client.get(s.url("/v2/nothing")).send().await.unwrap();
     assert_problem(r, 404, "route").await;
@@ -460,12 +423,7 @@ async fn listing_events_quality_surfaces_and_metrics(store: Store) {
         ids.push(s.submit(&corkscrew_job("11x6", 20, "iterations")).await);
     }
     // events of the last one: updates, then an end event with the finished job
-    let r = s
-        .client
-        .get(s.url(&format!("/v1/jobs/{}/events", ids[4])))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get(&format!("/v1/jobs/{}/events", ids[4])).await;
     assert_eq!(r.headers()["content-type"], "text/event-stream");
     let text = tokio::time::timeout(Duration::from_secs(60), r.text())
         .await
@@ -502,12 +460,7 @@ async fn listing_events_quality_surfaces_and_metrics(store: Store) {
     assert_eq!(seen, want);
     let (_, filtered) = s.get_json("/v1/jobs?status=failed").await;
     assert!(filtered["jobs"].as_array().unwrap().is_empty());
-    let r = s
-        .client
-        .get(s.url("/v1/jobs?status=sleeping"))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get("/v1/jobs?status=sleeping").await;
     assert_problem(r, 422, "sleeping").await;
 
     // synchronous quality
@@ -538,15 +491,7 @@ async fn listing_events_quality_surfaces_and_metrics(store: Store) {
     assert_eq!(code, 200);
     assert_eq!(cat["surfaces"].as_array().unwrap().len(), 8);
 
-    let text = s
-        .client
-        .get(s.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = s.get("/metrics").await.text().await.unwrap();
     assert!(
         text.contains("beltrami_jobs{status=\"succeeded\"} 5"),
         "{text}"
@@ -622,12 +567,7 @@ async fn preview_png_of_a_job(store: Store) {
         assert_eq!(body["field"], field, "{query}");
         assert_eq!(body["type"], "urn:beltrami:problem:invalid-query");
     }
-    let r = s
-        .client
-        .get(s.url("/v1/jobs/no-such-job/preview.png"))
-        .send()
-        .await
-        .unwrap();
+    let r = s.get("/v1/jobs/no-such-job/preview.png").await;
     assert_problem(r, 404, "no-such-job").await;
 
     // a job still queued or running has an initial mesh but no adapted one yet
@@ -639,12 +579,7 @@ async fn preview_png_of_a_job(store: Store) {
     let r = s.client.get(url("?mesh=initial")).send().await.unwrap();
     assert_eq!(r.status(), 200);
     assert_eq!(r.headers()["content-type"], "image/png");
-    let r = s
-        .client
-        .delete(s.url(&format!("/v1/jobs/{slow}")))
-        .send()
-        .await
-        .unwrap();
+    let r = s.delete(&format!("/v1/jobs/{slow}")).await;
     assert_eq!(r.status(), 204);
     s.stop().await;
 }
