@@ -30,6 +30,16 @@ pub struct Limits {
     /// Most Picard iterations one job may ask for.
     #[arg(long, env = "BELTRAMI_MAX_ITERATIONS", default_value_t = 10_000)]
     pub max_iterations: usize,
+    /// Seconds a job may run (each attempt); then it fails with `timeout`
+    /// and its worker moves on.
+    #[arg(long, env = "BELTRAMI_JOB_TIMEOUT", default_value_t = 3600, value_parser = clap::value_parser!(u64).range(1..))]
+    pub job_timeout: u64,
+    /// Seconds a client has to send a request's headers.
+    #[arg(long, env = "BELTRAMI_HEADER_TIMEOUT", default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
+    pub header_timeout: u64,
+    /// Seconds a client has to send a request's body, in full.
+    #[arg(long, env = "BELTRAMI_BODY_TIMEOUT", default_value_t = 120, value_parser = clap::value_parser!(u64).range(1..))]
+    pub body_timeout: u64,
 }
 
 impl Default for Limits {
@@ -39,6 +49,9 @@ impl Default for Limits {
             max_nodes: 2_000_000,
             max_cells: 4_000_000,
             max_iterations: 10_000,
+            job_timeout: 3600,
+            header_timeout: 10,
+            body_timeout: 120,
         }
     }
 }
@@ -75,6 +88,20 @@ pub struct ServeConfig {
     /// Queued jobs at most; more submissions get 503 with Retry-After.
     #[arg(long, env = "BELTRAMI_QUEUE_CAPACITY", default_value_t = 1000)]
     pub queue_capacity: usize,
+    /// Queued jobs at most per tenant; more get 429 with Retry-After.
+    #[arg(long, env = "BELTRAMI_MAX_QUEUED_PER_TENANT", default_value_t = 100)]
+    pub max_queued_per_tenant: usize,
+    /// Tokens file: one `tenant:sha256-hex-of-token` a line. Every `/v1`
+    /// route then needs `Authorization: Bearer <token>`.
+    #[arg(long, env = "BELTRAMI_TOKENS")]
+    pub tokens: Option<PathBuf>,
+    /// Serve without tokens on a non-loopback address (everyone is the
+    /// `anonymous` tenant). Without it, such an address needs --tokens.
+    #[arg(long, env = "BELTRAMI_INSECURE_NO_AUTH")]
+    pub insecure_no_auth: bool,
+    /// Serve `/metrics` on this address (open) instead of the API's.
+    #[arg(long, env = "BELTRAMI_METRICS_ADDR")]
+    pub metrics_addr: Option<SocketAddr>,
     /// Seconds a running job's lease lasts; its worker renews it every third
     /// of that, and a job whose lease runs out goes back to the queue.
     #[arg(long, env = "BELTRAMI_LEASE_SECONDS", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..=86_400))]
@@ -103,6 +130,10 @@ impl ServeConfig {
             workers: None,
             solver_threads: None,
             queue_capacity: 1000,
+            max_queued_per_tenant: 100,
+            tokens: None,
+            insecure_no_auth: false,
+            metrics_addr: None,
             lease_seconds: 30,
             max_attempts: 3,
             limits: Limits::default(),
@@ -129,6 +160,29 @@ impl ServeConfig {
     pub fn threads_per_solve(&self) -> usize {
         self.solver_threads
             .unwrap_or_else(|| (Self::cores() / self.worker_count().max(1)).max(1))
+    }
+
+    /// The queue bounds: in all, and per tenant.
+    pub fn queue_limits(&self) -> crate::jobs::QueueLimits {
+        crate::jobs::QueueLimits {
+            capacity: self.queue_capacity,
+            per_tenant: self.max_queued_per_tenant,
+        }
+    }
+
+    /// Why this configuration must not start, if it must not: an API on an
+    /// address other hosts reach, with no tokens and no explicit
+    /// `--insecure-no-auth`.
+    pub fn refuse_open_api(&self) -> Option<String> {
+        let exposed = !self.addr.ip().is_loopback();
+        (self.role == Role::Service && exposed && self.tokens.is_none() && !self.insecure_no_auth)
+            .then(|| {
+                format!(
+                    "refusing to serve the API on {} without authentication: give --tokens FILE \
+                     (or --insecure-no-auth to serve every client as one anonymous tenant)",
+                    self.addr
+                )
+            })
     }
 
     pub fn lease(&self) -> std::time::Duration {

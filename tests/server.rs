@@ -584,7 +584,217 @@ async fn preview_png_of_a_job(store: Store) {
     s.stop().await;
 }
 
+/// Two tenants' tokens in a tokens file: (file, acme's token, globex's token).
+fn tokens_file() -> (tempfile::NamedTempFile, &'static str, &'static str) {
+    use sha2::{Digest, Sha256};
+    let (acme, globex) = ("acme-0f8e2d7c6b5a4938", "globex-1a2b3c4d5e6f7081");
+    let hex = |t: &str| {
+        Sha256::digest(t.as_bytes())
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect::<String>()
+    };
+    let mut f = tempfile::NamedTempFile::new().unwrap();
+    use std::io::Write;
+    writeln!(
+        f,
+        "# tenant:sha256\nacme:{}\nglobex:{}",
+        hex(acme),
+        hex(globex)
+    )
+    .unwrap();
+    (f, acme, globex)
+}
+
+async fn tenants_see_only_their_own_jobs(store: Store) {
+    let (tokens, acme, globex) = tokens_file();
+    let path = tokens.path().to_path_buf();
+    let s = Server::start(store, move |c| c.tokens = Some(path)).await;
+    let job = corkscrew_job("11x6", 5, "iterations");
+    // acme's job
+    let r = s
+        .client
+        .post(s.url("/v1/jobs"))
+        .bearer_auth(acme)
+        .json(&job)
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+
+    // Without a token, or with a wrong one: 401 on every /v1 route, with the
+    // bearer challenge; health stays open.
+    let routes = [
+        ("POST", "/v1/jobs".to_string()),
+        ("GET", "/v1/jobs".to_string()),
+        ("GET", format!("/v1/jobs/{id}")),
+        ("DELETE", format!("/v1/jobs/{id}")),
+        ("POST", format!("/v1/jobs/{id}/cancel")),
+        ("GET", format!("/v1/jobs/{id}/result")),
+        ("GET", format!("/v1/jobs/{id}/report")),
+        ("GET", format!("/v1/jobs/{id}/events")),
+        ("GET", format!("/v1/jobs/{id}/preview.png")),
+        ("POST", "/v1/quality".to_string()),
+        ("GET", "/v1/surfaces".to_string()),
+        ("GET", "/metrics".to_string()),
+    ];
+    for (method, path) in &routes {
+        for token in [None, Some("not-a-token")] {
+            let mut req = s
+                .client
+                .request(method.parse().unwrap(), s.url(path))
+                .json(&job);
+            if let Some(t) = token {
+                req = req.bearer_auth(t);
+            }
+            let r = req.send().await.unwrap();
+            let challenge = r.headers()["www-authenticate"]
+                .to_str()
+                .unwrap()
+                .to_string();
+            assert!(
+                challenge.starts_with("Bearer"),
+                "{method} {path}: {challenge}"
+            );
+            let needle = if token.is_some() {
+                "not valid"
+            } else {
+                "Bearer"
+            };
+            assert_problem(r, 401, needle).await;
+        }
+    }
+    for path in ["/healthz", "/readyz"] {
+        assert_eq!(s.get(path).await.status(), 200, "{path}");
+    }
+
+    // globex cannot see, cancel, delete or read acme's job: 404, as for a
+    // job that does not exist
+    for (method, path) in &routes[2..9] {
+        let r = s
+            .client
+            .request(method.parse().unwrap(), s.url(path))
+            .bearer_auth(globex)
+            .send()
+            .await
+            .unwrap();
+        assert_problem(r, 404, &id).await;
+    }
+    let list = |token: &'static str| {
+        let req = s.client.get(s.url("/v1/jobs")).bearer_auth(token);
+        async move { req.send().await.unwrap().json::<Value>().await.unwrap() }
+    };
+    assert_eq!(list(globex).await["jobs"], json!([]));
+    // acme sees it, whole, after globex's attempts
+    let mine = list(acme).await;
+    assert_eq!(mine["jobs"].as_array().unwrap().len(), 1);
+    assert_eq!(mine["jobs"][0]["id"], id.as_str());
+    let get_as = |path: String, token: &'static str| {
+        let req = s.client.get(s.url(&path)).bearer_auth(token);
+        async move { req.send().await.unwrap() }
+    };
+    let done = loop {
+        let r = get_as(format!("/v1/jobs/{id}"), acme).await;
+        assert_eq!(r.status(), 200);
+        let v: Value = r.json().await.unwrap();
+        if v["status"] == "succeeded" {
+            break v;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert_eq!(done["attempts"], 1);
+    let r = get_as(format!("/v1/jobs/{id}/result"), acme).await;
+    assert_eq!(r.status(), 200);
+    // /metrics with any tenant's token
+    assert_eq!(get_as("/metrics".into(), globex).await.status(), 200);
+    s.stop().await;
+}
+
+async fn a_repeated_submission_with_an_idempotency_key_is_one_job(store: Store) {
+    let s = Server::start(store, |c| c.workers = Some(0)).await;
+    let post = |key: &str, body: &Value| {
+        s.client
+            .post(s.url("/v1/jobs"))
+            .header("Idempotency-Key", key)
+            .json(body)
+            .send()
+    };
+    let job = corkscrew_job("11x6", 5, "iterations");
+    let first = post("order-17", &job).await.unwrap();
+    assert_eq!(first.status(), 202);
+    assert!(!first.headers().contains_key("idempotent-replayed"));
+    let first: Value = first.json().await.unwrap();
+    // the same request again (a client retrying after a lost answer)
+    let again = post("order-17", &job).await.unwrap();
+    assert_eq!(again.status(), 202);
+    assert_eq!(again.headers()["idempotent-replayed"], "true");
+    let again: Value = again.json().await.unwrap();
+    assert_eq!(again["id"], first["id"]);
+    // the same key with a different body: 422, and nothing new
+    let other = corkscrew_job("11x6", 6, "iterations");
+    let r = post("order-17", &other).await.unwrap();
+    let problem = assert_problem(r, 422, "different request").await;
+    assert_eq!(problem["field"], "Idempotency-Key");
+    // another key is another job; a key that is not one is refused
+    assert_eq!(post("order-18", &job).await.unwrap().status(), 202);
+    for bad in ["", &"k".repeat(256), "a key"] {
+        let r = post(bad, &job).await.unwrap();
+        assert_problem(r, 422, "Idempotency-Key").await;
+    }
+    let (_, list) = s.get_json("/v1/jobs").await;
+    assert_eq!(list["jobs"].as_array().unwrap().len(), 2);
+    s.stop().await;
+}
+
+async fn a_tenant_over_its_queue_limit_gets_429(store: Store) {
+    let s = Server::start(store, |c| {
+        c.workers = Some(0);
+        c.max_queued_per_tenant = 2;
+    })
+    .await;
+    let job = corkscrew_job("11x6", 5, "iterations");
+    s.submit(&job).await;
+    let second = s.submit(&job).await;
+    let r = s.post_json("/v1/jobs", &job).await;
+    assert_eq!(r.headers()["retry-after"], "5");
+    assert_problem(r, 429, "limit").await;
+    // a job that leaves the queue frees its place
+    assert_eq!(s.delete(&format!("/v1/jobs/{second}")).await.status(), 204);
+    s.submit(&job).await;
+    s.stop().await;
+}
+
+async fn a_job_over_its_time_limit_fails_and_the_worker_moves_on(store: Store) {
+    let s = Server::start(store, |c| c.limits.job_timeout = 1).await;
+    let long = s
+        .submit(&corkscrew_job("101x51", 10_000, "iterations"))
+        .await;
+    let next = s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
+    let started = Instant::now();
+    let job = s.finished(&long).await;
+    assert_eq!(job["status"], "failed", "{job}");
+    assert_eq!(job["error"]["kind"], "timeout", "{job}");
+    assert!(
+        job["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("time limit of 1 s"),
+        "{job}"
+    );
+    assert!(started.elapsed() < Duration::from_secs(30));
+    assert_eq!(s.finished(&next).await["status"], "succeeded");
+    s.stop().await;
+}
+
 on_both_stores!(
+    tenants_see_only_their_own_jobs,
+    a_repeated_submission_with_an_idempotency_key_is_one_job,
+    a_tenant_over_its_queue_limit_gets_429,
+    a_job_over_its_time_limit_fails_and_the_worker_moves_on,
     json_job_end_to_end_with_every_result_format,
     cancel_running_then_delete,
     full_queue_answers_503_with_retry_after,
@@ -592,3 +802,144 @@ on_both_stores!(
     listing_events_quality_surfaces_and_metrics,
     preview_png_of_a_job,
 );
+
+/// Reads what the server sends on `c` until it closes the connection, or
+/// `within` has passed: (bytes, whether it closed).
+async fn read_until_closed(c: &mut tokio::net::TcpStream, within: Duration) -> (String, bool) {
+    use tokio::io::AsyncReadExt;
+    let mut got = Vec::new();
+    let mut buf = [0u8; 4096];
+    let deadline = Instant::now() + within;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match tokio::time::timeout(left, c.read(&mut buf)).await {
+            Ok(Ok(0)) | Ok(Err(_)) => return (String::from_utf8_lossy(&got).into(), true),
+            Ok(Ok(n)) => got.extend_from_slice(&buf[..n]),
+            Err(_) => return (String::from_utf8_lossy(&got).into(), false),
+        }
+    }
+}
+
+/// Bodies over the limit and clients too slow to send their request are cut
+/// off, each with its problem, and the server goes on serving.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn oversized_and_slow_requests_are_cut_off() {
+    use tokio::io::AsyncWriteExt;
+    use tokio::net::TcpStream;
+    const LIMIT: usize = 1 << 20;
+    let s = Server::start(Store::Sqlite, |c| {
+        c.limits.max_body_bytes = LIMIT;
+        c.limits.body_timeout = 1;
+        c.limits.header_timeout = 1;
+    })
+    .await;
+    let addr = s.base.trim_start_matches("http://").to_string();
+
+    // A declared 2 GiB body: 413 before a byte of it is sent.
+    let mut c = TcpStream::connect(&addr).await.unwrap();
+    c.write_all(
+        b"POST /v1/jobs HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\n\
+          Content-Length: 2147483648\r\n\r\n",
+    )
+    .await
+    .unwrap();
+    let (answer, _) = read_until_closed(&mut c, Duration::from_secs(5)).await;
+    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    assert!(answer.contains("application/problem+json"), "{answer}");
+    assert!(answer.contains("the limit is 1048576"), "{answer}");
+
+    // The same through reqwest, on the JSON and the quality routes.
+    for path in ["/v1/jobs", "/v1/quality"] {
+        let r = s
+            .client
+            .post(s.url(path))
+            .header("content-type", "application/json")
+            .body(vec![b' '; LIMIT + 1])
+            .send()
+            .await
+            .unwrap();
+        assert_problem(r, 413, "limit").await;
+    }
+
+    // A chunked body (no declared length) is cut off once it passes the
+    // limit: the server stops reading long before the client is done.
+    let c = TcpStream::connect(&addr).await.unwrap();
+    let (mut rd, mut wr) = c.into_split();
+    let writer = tokio::spawn(async move {
+        wr.write_all(
+            b"POST /v1/jobs HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\n\
+              Transfer-Encoding: chunked\r\n\r\n",
+        )
+        .await
+        .unwrap();
+        let chunk = vec![b' '; 64 * 1024];
+        let mut sent = 0usize;
+        while sent < 256 * LIMIT {
+            let head = format!("{:x}\r\n", chunk.len());
+            let ok = tokio::time::timeout(Duration::from_secs(5), async {
+                wr.write_all(head.as_bytes()).await?;
+                wr.write_all(&chunk).await?;
+                wr.write_all(b"\r\n").await
+            })
+            .await;
+            if !matches!(ok, Ok(Ok(()))) {
+                break;
+            }
+            sent += chunk.len();
+        }
+        sent
+    });
+    let mut answer = Vec::new();
+    let _ = tokio::time::timeout(Duration::from_secs(20), async {
+        use tokio::io::AsyncReadExt;
+        let mut buf = [0u8; 4096];
+        while let Ok(n) = rd.read(&mut buf).await {
+            if n == 0 {
+                break;
+            }
+            answer.extend_from_slice(&buf[..n]);
+        }
+    })
+    .await;
+    let sent = writer.await.unwrap();
+    let answer = String::from_utf8_lossy(&answer);
+    assert!(
+        sent < 64 * LIMIT,
+        "the server read {sent} bytes of a body over its {LIMIT}-byte limit"
+    );
+    if !answer.is_empty() {
+        assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
+    }
+
+    // A body that arrives too slowly: 408 after the body deadline.
+    let mut c = TcpStream::connect(&addr).await.unwrap();
+    c.write_all(
+        b"POST /v1/jobs HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\n\
+          Content-Length: 100\r\n\r\n{\"mesh\":",
+    )
+    .await
+    .unwrap();
+    let t = Instant::now();
+    let (answer, _) = read_until_closed(&mut c, Duration::from_secs(10)).await;
+    assert!(answer.starts_with("HTTP/1.1 408"), "{answer}");
+    assert!(answer.contains("within 1 s"), "{answer}");
+    assert!(t.elapsed() >= Duration::from_millis(900));
+
+    // Headers that never end: the connection is closed after the header
+    // deadline.
+    let mut c = TcpStream::connect(&addr).await.unwrap();
+    c.write_all(b"GET /healthz HTTP/1.1\r\nHost: t\r\nX-Slow: ")
+        .await
+        .unwrap();
+    let (_, closed) = read_until_closed(&mut c, Duration::from_secs(10)).await;
+    assert!(
+        closed,
+        "a client that never finishes its headers keeps its connection"
+    );
+
+    // and the server is well
+    assert_eq!(s.get("/healthz").await.status(), 200);
+    let id = s.submit(&corkscrew_job("11x6", 5, "iterations")).await;
+    assert_eq!(s.finished(&id).await["status"], "succeeded");
+    s.stop().await;
+}

@@ -45,6 +45,18 @@ pub fn run_serve(config: &ServeConfig) -> Result<(), CliError> {
     if config.queue_capacity == 0 {
         return Err(CliError::input("--queue-capacity must be at least 1"));
     }
+    if let Some(why) = config.refuse_open_api() {
+        return Err(CliError::input(why));
+    }
+    if config.max_queued_per_tenant == 0 {
+        return Err(CliError::input(
+            "--max-queued-per-tenant must be at least 1",
+        ));
+    }
+    if let Some(path) = &config.tokens {
+        // a bad tokens file is the caller's fault: exit 2 with its line
+        http::auth::Tokens::load(path).map_err(|e| CliError::input(e.to_string()))?;
+    }
     if config.workers == Some(0) && !config.shared_store() {
         return Err(CliError::input(
             "--workers 0 (an API-only node) needs a shared store, --store postgres://…, \

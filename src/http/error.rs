@@ -20,6 +20,9 @@ pub struct Problem {
     pub field: Option<String>,
     #[serde(skip)]
     pub retry_after: Option<u64>,
+    /// The `WWW-Authenticate` challenge of a 401.
+    #[serde(skip)]
+    pub www_authenticate: Option<String>,
 }
 
 /// The API's error.
@@ -35,6 +38,7 @@ impl ApiError {
             detail: detail.to_string(),
             field: None,
             retry_after: None,
+            www_authenticate: None,
         }))
     }
 
@@ -102,6 +106,27 @@ impl ApiError {
         )
     }
 
+    /// 401 with a `WWW-Authenticate: Bearer` challenge (RFC 6750), carrying
+    /// `error` when a token was given but is unusable.
+    pub fn unauthorized(slug: &str, detail: impl ToString, error: Option<&str>) -> Self {
+        let mut e = Self::new(StatusCode::UNAUTHORIZED, slug, "Unauthorized", detail);
+        e.0.www_authenticate = Some(match error {
+            Some(code) => format!("Bearer realm=\"beltrami\", error=\"{code}\""),
+            None => "Bearer realm=\"beltrami\"".to_string(),
+        });
+        e
+    }
+
+    /// 408: the request's body did not arrive in time.
+    pub fn request_timeout(detail: impl ToString) -> Self {
+        Self::new(
+            StatusCode::REQUEST_TIMEOUT,
+            "request-timeout",
+            "Request timeout",
+            detail,
+        )
+    }
+
     pub fn not_found(detail: impl ToString) -> Self {
         Self::new(StatusCode::NOT_FOUND, "not-found", "Not found", detail)
     }
@@ -143,6 +168,18 @@ impl From<StoreError> for ApiError {
                 e,
             )
             .retry_after(5),
+            StoreError::TenantQueueFull { .. } => ApiError::new(
+                StatusCode::TOO_MANY_REQUESTS,
+                "tenant-queue-full",
+                "Too many queued jobs",
+                e,
+            )
+            .retry_after(5),
+            StoreError::IdempotencyConflict { .. } => ApiError::invalid(
+                "idempotency-key-reused",
+                "Idempotency-Key",
+                format!("{e}; send a new key for a new request"),
+            ),
             StoreError::Unavailable(_) => ApiError::new(
                 StatusCode::SERVICE_UNAVAILABLE,
                 "store-unavailable",
@@ -170,6 +207,14 @@ impl IntoResponse for ApiError {
         );
         if let Some(s) = self.0.retry_after {
             h.insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        if let Some(c) = self
+            .0
+            .www_authenticate
+            .as_deref()
+            .and_then(|c| HeaderValue::from_str(c).ok())
+        {
+            h.insert(header::WWW_AUTHENTICATE, c);
         }
         res
     }

@@ -1,4 +1,4 @@
-//! `GET /healthz`, `GET /readyz`, `GET /metrics`.
+//! `GET /healthz`, `GET /readyz` (always open) and `GET /metrics`.
 
 use axum::Json;
 use axum::Router;
@@ -11,11 +11,16 @@ use serde_json::json;
 use super::AppState;
 use super::error::{ApiError, ApiResult};
 
+/// `/healthz` and `/readyz`.
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/healthz", get(healthz))
         .route("/readyz", get(readyz))
-        .route("/metrics", get(metrics))
+}
+
+/// `/metrics`.
+pub fn metrics_router() -> Router<AppState> {
+    Router::new().route("/metrics", get(metrics))
 }
 
 /// The process answers.

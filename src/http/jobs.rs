@@ -2,6 +2,7 @@
 //! reports, progress events and PNG previews.
 
 use std::convert::Infallible;
+use std::future::Future;
 use std::time::Duration;
 
 use axum::Json;
@@ -9,7 +10,7 @@ use axum::Router;
 use axum::body::Bytes;
 use axum::extract::rejection::BytesRejection;
 use axum::extract::{FromRequest, FromRequestParts, Multipart, Path, Query, Request, State};
-use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::http::{HeaderMap, HeaderName, HeaderValue, StatusCode, header};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
@@ -18,10 +19,11 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use super::AppState;
+use super::auth::Tenant;
 use super::error::{ApiError, ApiResult};
 use super::submit;
 use crate::formats::{gltf, json as json_mesh};
-use crate::jobs::{CancelOutcome, JobRecord, JobSpec, JobStatus, ListQuery, NewJob};
+use crate::jobs::{CancelOutcome, Idempotency, JobRecord, JobSpec, JobStatus, ListQuery, NewJob};
 use crate::solver::quality;
 
 pub fn router() -> Router<AppState> {
@@ -132,13 +134,76 @@ pub fn body_bytes(body: Result<Bytes, BytesRejection>) -> ApiResult<Bytes> {
     })
 }
 
-/// `POST /v1/jobs`.
-async fn submit(State(state): State<AppState>, req: Request) -> ApiResult<Response> {
+/// Runs `read` (which reads a request's body) within the body deadline
+/// (`--body-timeout`): a client that sends its body too slowly gets a 408.
+pub async fn within_body_deadline<T>(
+    state: &AppState,
+    read: impl Future<Output = ApiResult<T>>,
+) -> ApiResult<T> {
+    let limit = Duration::from_secs(state.config.limits.body_timeout);
+    tokio::time::timeout(limit, read).await.map_err(|_| {
+        ApiError::request_timeout(format!(
+            "the request body did not arrive within {} s",
+            limit.as_secs()
+        ))
+    })?
+}
+
+/// The `Idempotency-Key` header: 1 to [`MAX_IDEMPOTENCY_KEY`] visible ASCII
+/// characters, or none.
+fn idempotency_key(headers: &HeaderMap) -> ApiResult<Option<String>> {
+    let Some(v) = headers.get("idempotency-key") else {
+        return Ok(None);
+    };
+    let bad = || {
+        ApiError::invalid(
+            "invalid-idempotency-key",
+            "Idempotency-Key",
+            format!("Idempotency-Key must be 1 to {MAX_IDEMPOTENCY_KEY} visible ASCII characters"),
+        )
+    };
+    let key = v.to_str().map_err(|_| bad())?.trim();
+    if key.is_empty()
+        || key.len() > MAX_IDEMPOTENCY_KEY
+        || !key.bytes().all(|b| b.is_ascii_graphic())
+    {
+        return Err(bad());
+    }
+    Ok(Some(key.to_string()))
+}
+
+/// Longest `Idempotency-Key`.
+pub const MAX_IDEMPOTENCY_KEY: usize = 255;
+
+/// The digest of what a submission asks for: its spec and its input mesh as
+/// stored, whatever the transport (JSON or multipart, field order, spacing).
+fn request_hash(spec: &serde_json::Value, input: &[u8]) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    h.update(serde_json::to_vec(spec).expect("serialisable"));
+    h.update([0u8]);
+    h.update(input);
+    super::auth::hex(&h.finalize())
+}
+
+/// `POST /v1/jobs`. With an `Idempotency-Key`, a repeated submission (same
+/// tenant, key and request) answers with the job the first one created,
+/// marked `Idempotent-Replayed: true`; the same key with another request is
+/// a 422.
+async fn submit(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    req: Request,
+) -> ApiResult<Response> {
     let ct = content_type(req.headers());
+    let key = idempotency_key(req.headers())?;
     let limits = state.config.limits.clone();
     let sub = match ct.as_str() {
         "application/json" => {
-            let body = body_bytes(Bytes::from_request(req, &state).await)?;
+            let body = within_body_deadline(&state, async {
+                body_bytes(Bytes::from_request(req, &state).await)
+            })
+            .await?;
             tokio::task::spawn_blocking(move || submit::from_json(&body, &limits))
                 .await
                 .map_err(ApiError::internal)??
@@ -147,7 +212,7 @@ async fn submit(State(state): State<AppState>, req: Request) -> ApiResult<Respon
             let mp = Multipart::from_request(req, &state)
                 .await
                 .map_err(|e| ApiError::bad_request("invalid-multipart", e.body_text()))?;
-            submit::from_multipart(mp, &limits).await?
+            within_body_deadline(&state, submit::from_multipart(mp, &limits)).await?
         }
         "" => {
             return Err(ApiError::unsupported_media_type(
@@ -161,16 +226,35 @@ async fn submit(State(state): State<AppState>, req: Request) -> ApiResult<Respon
         }
     };
     let spec = serde_json::to_value(&sub.spec).expect("serialisable");
-    let input =
-        tokio::task::spawn_blocking(move || json_mesh::encode(&sub.mesh, sub.surface.as_ref()))
-            .await
-            .map_err(ApiError::internal)?;
-    let job = state
+    let (spec, input, idempotency) = tokio::task::spawn_blocking(move || {
+        let input = json_mesh::encode(&sub.mesh, sub.surface.as_ref());
+        let idempotency = key.map(|key| Idempotency {
+            request_hash: request_hash(&spec, &input),
+            key,
+        });
+        (spec, input, idempotency)
+    })
+    .await
+    .map_err(ApiError::internal)?;
+    let enqueued = state
         .store
-        .enqueue(NewJob { spec, input }, state.config.queue_capacity)
+        .enqueue(
+            NewJob {
+                tenant: tenant.0,
+                spec,
+                input,
+                idempotency,
+            },
+            state.config.queue_limits(),
+        )
         .await?;
-    state.wake.notify_one();
-    tracing::info!(id = %job.id, "job queued");
+    let job = enqueued.job;
+    if enqueued.replayed {
+        tracing::info!(id = %job.id, "repeated submission answered with its job");
+    } else {
+        state.wake.notify_one();
+        tracing::info!(id = %job.id, "job queued");
+    }
     let view = JobView::of(&job);
     let location = HeaderValue::from_str(&format!("/v1/jobs/{}", job.id)).expect("ascii id");
     let mut res = (
@@ -179,6 +263,12 @@ async fn submit(State(state): State<AppState>, req: Request) -> ApiResult<Respon
     )
         .into_response();
     res.headers_mut().insert(header::LOCATION, location);
+    if enqueued.replayed {
+        res.headers_mut().insert(
+            HeaderName::from_static("idempotent-replayed"),
+            HeaderValue::from_static("true"),
+        );
+    }
     Ok(res)
 }
 
@@ -196,6 +286,7 @@ pub const MAX_PAGE: usize = 500;
 /// `GET /v1/jobs`.
 async fn list(
     State(state): State<AppState>,
+    tenant: Tenant,
     query: Result<Query<ListParams>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Json<serde_json::Value>> {
     let Query(q) = query.map_err(|e| ApiError::invalid("invalid-query", "query", e.body_text()))?;
@@ -220,6 +311,7 @@ async fn list(
     let page = state
         .store
         .list(&ListQuery {
+            tenant: Some(tenant.0),
             status,
             limit,
             after: q.cursor,
@@ -239,23 +331,35 @@ async fn list(
     })))
 }
 
-async fn find(state: &AppState, id: &str) -> ApiResult<JobRecord> {
+/// The job `id` of `tenant`: another tenant's job is not found, as if it
+/// did not exist (its existence is not revealed either).
+async fn find(state: &AppState, tenant: &Tenant, id: &str) -> ApiResult<JobRecord> {
     state
         .store
         .get(id)
         .await?
+        .filter(|job| job.tenant == tenant.0)
         .ok_or_else(|| ApiError::job_not_found(id))
 }
 
 /// `GET /v1/jobs/{id}`.
-async fn status(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Json<JobView>> {
-    Ok(Json(JobView::of(&find(&state, &id).await?)))
+async fn status(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    JobId(id): JobId,
+) -> ApiResult<Json<JobView>> {
+    Ok(Json(JobView::of(&find(&state, &tenant, &id).await?)))
 }
 
 /// `DELETE /v1/jobs/{id}`: the job is gone, with its input, result and
 /// report. A queued job never runs; a running job is cancelled (its solve
 /// stops within one iteration and writes nothing).
-async fn delete(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<StatusCode> {
+async fn delete(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    JobId(id): JobId,
+) -> ApiResult<StatusCode> {
+    find(&state, &tenant, &id).await?;
     if state.store.delete(&id).await? {
         state.running.cancel(&id);
         Ok(StatusCode::NO_CONTENT)
@@ -267,7 +371,12 @@ async fn delete(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<St
 /// `POST /v1/jobs/{id}/cancel`: cancels a queued job at once (200) or asks a
 /// running one to stop (202, it ends `cancelled`); the job stays, with its
 /// status. A finished job cannot be cancelled (409).
-async fn cancel(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Response> {
+async fn cancel(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    JobId(id): JobId,
+) -> ApiResult<Response> {
+    find(&state, &tenant, &id).await?;
     match state.store.cancel(&id).await? {
         CancelOutcome::NotFound => Err(ApiError::job_not_found(&id)),
         CancelOutcome::Cancelled(job) => {
@@ -369,6 +478,7 @@ impl ResultFormat {
 /// `GET /v1/jobs/{id}/result`.
 async fn result(
     State(state): State<AppState>,
+    tenant: Tenant,
     JobId(id): JobId,
     query: Result<Query<ResultParams>, axum::extract::rejection::QueryRejection>,
     headers: HeaderMap,
@@ -383,7 +493,7 @@ async fn result(
                 ApiError::not_acceptable("the result is available as application/json, model/gltf-binary or model/gltf+json")
             })?,
     };
-    let job = find(&state, &id).await?;
+    let job = find(&state, &tenant, &id).await?;
     if job.status != JobStatus::Succeeded {
         return Err(not_finished(&job));
     }
@@ -423,8 +533,12 @@ async fn result(
 }
 
 /// `GET /v1/jobs/{id}/report`.
-async fn report(State(state): State<AppState>, JobId(id): JobId) -> ApiResult<Response> {
-    let job = find(&state, &id).await?;
+async fn report(
+    State(state): State<AppState>,
+    tenant: Tenant,
+    JobId(id): JobId,
+) -> ApiResult<Response> {
+    let job = find(&state, &tenant, &id).await?;
     if job.status != JobStatus::Succeeded {
         return Err(not_finished(&job));
     }
@@ -463,6 +577,7 @@ enum PreviewMesh {
 /// (404, 409). Rendering runs on a blocking thread.
 async fn preview(
     State(state): State<AppState>,
+    tenant: Tenant,
     JobId(id): JobId,
     query: Result<Query<PreviewParams>, axum::extract::rejection::QueryRejection>,
 ) -> ApiResult<Response> {
@@ -492,7 +607,7 @@ async fn preview(
             ));
         }
     };
-    let job = find(&state, &id).await?;
+    let job = find(&state, &tenant, &id).await?;
     let bytes = match which {
         PreviewMesh::Initial => state
             .store
@@ -544,9 +659,10 @@ pub const EVENT_POLL: Duration = Duration::from_millis(200);
 /// It also closes when the server shuts down.
 async fn events(
     State(state): State<AppState>,
+    tenant: Tenant,
     JobId(id): JobId,
 ) -> ApiResult<Sse<impl Stream<Item = Result<Event, Infallible>>>> {
-    let first = find(&state, &id).await?;
+    let first = find(&state, &tenant, &id).await?;
     struct S {
         state: AppState,
         id: String,

@@ -3,6 +3,8 @@
 //! [`launch_with_tcp_listener`] so that tests and embedders hand in the
 //! socket and the shutdown signal.
 
+pub mod auth;
+pub mod connections;
 pub mod error;
 pub mod health;
 pub mod jobs;
@@ -12,6 +14,7 @@ pub mod submit;
 
 use std::future::Future;
 use std::sync::Arc;
+use std::time::Duration;
 
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
@@ -62,25 +65,53 @@ pub struct AppState {
     pub shutdown: CancellationToken,
     pub running: Running,
     pub metrics: Arc<Metrics>,
+    /// How `/v1` requests are authenticated.
+    pub auth: auth::Auth,
 }
 
-/// The whole API.
+/// The whole API. The `/v1` routes need a tenant ([`auth::require_tenant`]);
+/// `/healthz` and `/readyz` are open; `/metrics` is open without tokens and
+/// needs one with them, unless it is served on an address of its own
+/// (`--metrics-addr`, [`metrics_app`]), when the API has none.
 pub fn router(state: AppState) -> Router {
-    let x_request_id = HeaderName::from_static("x-request-id");
-    let body_limit = state.config.limits.max_body_bytes;
+    let tenant = axum::middleware::from_fn_with_state(state.clone(), auth::require_tenant);
+    let metrics_here = state.config.metrics_addr.is_none();
     let routes = match state.config.role {
-        Role::Service => Router::new()
-            .merge(jobs::router())
-            .merge(quality::router())
-            .merge(health::router()),
+        Role::Service => {
+            let mut authenticated = Router::new().merge(jobs::router()).merge(quality::router());
+            if metrics_here {
+                authenticated = authenticated.merge(health::metrics_router());
+            }
+            Router::new()
+                .merge(authenticated.route_layer(tenant))
+                .merge(health::router())
+        }
         // a worker process answers only its health and metrics
+        Role::Worker if metrics_here => health::router().merge(health::metrics_router()),
         Role::Worker => health::router(),
     };
+    layered(routes, state)
+}
+
+/// `/metrics` alone, open, for `--metrics-addr`.
+pub fn metrics_app(state: AppState) -> Router {
+    layered(health::metrics_router(), state)
+}
+
+/// The layers every route has: problem bodies for unknown routes and
+/// methods, metrics, the body limit (a declared length over it is refused at
+/// once, before a byte of the body is read), request ids and traces.
+fn layered(routes: Router<AppState>, state: AppState) -> Router {
+    let x_request_id = HeaderName::from_static("x-request-id");
+    let body_limit = state.config.limits.max_body_bytes;
     routes
         .fallback(|| async { ApiError::not_found("no such route") })
         .method_not_allowed_fallback(|| async { ApiError::method_not_allowed() })
         .layer(axum::middleware::from_fn_with_state(state.clone(), metrics::track))
         .layer(DefaultBodyLimit::max(body_limit))
+        .layer(axum::middleware::from_fn(move |req, next| {
+            refuse_declared_oversize(body_limit, req, next)
+        }))
         .layer(PropagateRequestIdLayer::new(x_request_id.clone()))
         .layer(TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {
             let id = req
@@ -95,6 +126,30 @@ pub fn router(state: AppState) -> Router {
         .with_state(state)
 }
 
+/// A request whose `Content-Length` is over `limit` gets its 413 before any
+/// of the body is read (the connection then closes, unread). A body without
+/// a declared length is cut off at the limit as it streams in
+/// ([`DefaultBodyLimit`]).
+async fn refuse_declared_oversize(
+    limit: usize,
+    req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    use axum::response::IntoResponse;
+    let declared = req
+        .headers()
+        .get(axum::http::header::CONTENT_LENGTH)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.trim().parse::<u64>().ok());
+    match declared {
+        Some(n) if n > limit as u64 => ApiError::too_large(format!(
+            "the request body is {n} bytes, the limit is {limit}"
+        ))
+        .into_response(),
+        _ => next.run(req).await,
+    }
+}
+
 /// Why the service could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
@@ -103,6 +158,13 @@ pub enum ServeError {
     #[error("cannot create the data folder '{path}': {source}")]
     DataFolder {
         path: String,
+        source: std::io::Error,
+    },
+    #[error("{0}")]
+    Tokens(#[from] auth::TokensError),
+    #[error("cannot listen for metrics on {addr}: {source}")]
+    MetricsAddr {
+        addr: std::net::SocketAddr,
         source: std::io::Error,
     },
     #[error("server: {0}")]
@@ -118,6 +180,10 @@ pub async fn launch_with_tcp_listener(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
+    let auth = match &config.tokens {
+        Some(path) => auth::Auth::Tokens(Arc::new(auth::Tokens::load(path)?)),
+        None => auth::Auth::Open,
+    };
     if config.store.is_none() {
         std::fs::create_dir_all(&config.data).map_err(|source| ServeError::DataFolder {
             path: config.data.display().to_string(),
@@ -141,6 +207,7 @@ pub async fn launch_with_tcp_listener(
         shutdown: token.clone(),
         running: Running::default(),
         metrics: metrics.clone(),
+        auth,
     };
     let ctx = WorkerContext {
         store,
@@ -150,6 +217,7 @@ pub async fn launch_with_tcp_listener(
         threads_per_solve: state.config.threads_per_solve(),
         observer: metrics,
         lease: state.config.lease(),
+        job_timeout: Duration::from_secs(state.config.limits.job_timeout),
     };
     spawn_lease_reaper(&ctx, state.config.max_attempts);
     {
@@ -166,16 +234,33 @@ pub async fn launch_with_tcp_listener(
         role = ?state.config.role,
         "beltrami is serving"
     );
+    let header_timeout = Duration::from_secs(state.config.limits.header_timeout);
+    let metrics_server = match state.config.metrics_addr {
+        Some(addr) => {
+            let l = TcpListener::bind(addr)
+                .await
+                .map_err(|source| ServeError::MetricsAddr { addr, source })?;
+            info!(addr = %l.local_addr()?, "metrics are served on their own address");
+            let app = metrics_app(state.clone());
+            Some(tokio::spawn(connections::serve(
+                l,
+                app,
+                header_timeout,
+                token.clone(),
+            )))
+        }
+        None => None,
+    };
     let app = router(state);
     let stop = token.clone();
     tokio::spawn(async move {
         shutdown.await;
         stop.cancel();
     });
-    let graceful = token.clone();
-    axum::serve(listener, app)
-        .with_graceful_shutdown(async move { graceful.cancelled().await })
-        .await?;
+    connections::serve(listener, app, header_timeout, token.clone()).await?;
+    if let Some(m) = metrics_server {
+        let _ = m.await;
+    }
     for w in workers {
         let _ = w.await;
     }

@@ -1,15 +1,13 @@
 //! `POST /v1/quality` and `GET /v1/surfaces`.
 
 use axum::body::Bytes;
-use axum::extract::State;
-use axum::extract::rejection::BytesRejection;
-use axum::http::HeaderMap;
+use axum::extract::{FromRequest, Request, State};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 
 use super::AppState;
 use super::error::{ApiError, ApiResult};
-use super::jobs::body_bytes;
+use super::jobs::{body_bytes, within_body_deadline};
 use super::submit;
 use crate::solver::quality::QualityReport;
 use crate::solver::surface::{SurfaceInfo, catalog};
@@ -21,15 +19,13 @@ pub fn router() -> Router<AppState> {
 }
 
 /// `POST /v1/quality`: the quality report of `{"mesh", "surface"}`, at once.
-async fn quality(
-    State(state): State<AppState>,
-    headers: HeaderMap,
-    body: Result<Bytes, BytesRejection>,
-) -> ApiResult<Json<QualityReport>> {
-    let ct = headers
+async fn quality(State(state): State<AppState>, req: Request) -> ApiResult<Json<QualityReport>> {
+    let ct = req
+        .headers()
         .get(axum::http::header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
-        .unwrap_or("");
+        .unwrap_or("")
+        .to_string();
     if !ct
         .split(';')
         .next()
@@ -41,7 +37,10 @@ async fn quality(
             "Content-Type '{ct}' is not accepted: send application/json"
         )));
     }
-    let body = body_bytes(body)?;
+    let body = within_body_deadline(&state, async {
+        body_bytes(Bytes::from_request(req, &state).await)
+    })
+    .await?;
     let limits = state.config.limits.clone();
     let report = tokio::task::spawn_blocking(move || -> ApiResult<QualityReport> {
         let (surface, mut mesh) = submit::quality_request(&body, &limits)?;

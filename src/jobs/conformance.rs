@@ -8,8 +8,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::store::{
-    CancelOutcome, Expired, JobError, JobStatus, JobStore, LEASE_EXPIRED, ListQuery, NewJob,
-    StoreError,
+    CancelOutcome, Expired, Idempotency, JobError, JobStatus, JobStore, LEASE_EXPIRED, ListQuery,
+    NewJob, QueueLimits, StoreError,
 };
 use crate::solver::IterationInfo;
 
@@ -31,7 +31,8 @@ macro_rules! store_conformance {
             a_worker_that_lost_its_lease_writes_nothing, heartbeats_keep_a_lease,
             expired_leases_fail_a_job_after_its_attempts,
             the_list_pages_newest_first, delete_removes_jobs_and_their_data,
-            counts_include_every_status);
+            counts_include_every_status, jobs_belong_to_their_tenant,
+            each_tenant_has_a_queue_limit, an_idempotency_key_enqueues_once);
         store_conformance!(@concurrent $backend;
             concurrent_enqueues_respect_the_capacity, concurrent_claims_never_share_a_job);
     };
@@ -57,8 +58,10 @@ const LEASE: Duration = Duration::from_secs(600);
 
 fn job(n: usize) -> NewJob {
     NewJob {
+        tenant: "a".into(),
         spec: serde_json::json!({ "surface": "plane", "n": n }),
         input: format!("mesh {n}").into_bytes(),
+        idempotency: None,
     }
 }
 
@@ -80,7 +83,11 @@ async fn status(store: &dyn JobStore, id: &str) -> JobStatus {
 
 pub async fn a_job_runs_to_success(backend: &impl Backend) {
     let store = backend.open().await;
-    let queued = store.enqueue(job(1), 10).await.unwrap();
+    let queued = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job;
     assert_eq!(queued.status, JobStatus::Queued);
     assert_eq!(
         queued.spec,
@@ -174,7 +181,12 @@ pub async fn a_job_runs_to_success(backend: &impl Backend) {
 
 pub async fn a_job_fails(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    let id = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     // Not running yet: fail does nothing.
     let error = JobError {
         kind: "solver".into(),
@@ -197,7 +209,12 @@ pub async fn a_job_fails(backend: &impl Backend) {
 
 pub async fn cancelling_a_queued_job_ends_it(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    let id = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     let CancelOutcome::Cancelled(cancelled) = store.cancel(&id).await.unwrap() else {
         panic!("expected Cancelled");
     };
@@ -212,7 +229,12 @@ pub async fn cancelling_a_queued_job_ends_it(backend: &impl Backend) {
 
 pub async fn cancelling_a_running_job_asks_its_worker(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    let id = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     store.claim("w", LEASE).await.unwrap().unwrap();
     assert!(
         !store
@@ -253,8 +275,18 @@ pub async fn cancelling_a_running_job_asks_its_worker(backend: &impl Backend) {
 
 pub async fn a_handed_back_job_runs_again(backend: &impl Backend) {
     let store = backend.open().await;
-    let first = store.enqueue(job(1), 10).await.unwrap().id;
-    let second = store.enqueue(job(2), 10).await.unwrap().id;
+    let first = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
+    let second = store
+        .enqueue(job(2), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     let (claimed, _) = store.claim("w", LEASE).await.unwrap().unwrap();
     assert_eq!(claimed.id, first);
     store
@@ -280,7 +312,12 @@ pub async fn a_handed_back_job_runs_again(backend: &impl Backend) {
 
 pub async fn a_handed_back_job_with_a_cancel_request_ends_cancelled(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    let id = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     store.claim("w", LEASE).await.unwrap().unwrap();
     store.cancel(&id).await.unwrap();
     assert!(store.requeue(&id, "w").await.unwrap());
@@ -291,10 +328,30 @@ pub async fn a_handed_back_job_with_a_cancel_request_ends_cancelled(backend: &im
 pub async fn running_jobs_go_back_to_the_queue_after_a_crash(backend: &impl Backend) {
     let (a, b, c, d) = {
         let store = backend.open().await;
-        let a = store.enqueue(job(1), 10).await.unwrap().id;
-        let b = store.enqueue(job(2), 10).await.unwrap().id;
-        let c = store.enqueue(job(3), 10).await.unwrap().id;
-        let d = store.enqueue(job(4), 10).await.unwrap().id;
+        let a = store
+            .enqueue(job(1), QueueLimits::total(10))
+            .await
+            .unwrap()
+            .job
+            .id;
+        let b = store
+            .enqueue(job(2), QueueLimits::total(10))
+            .await
+            .unwrap()
+            .job
+            .id;
+        let c = store
+            .enqueue(job(3), QueueLimits::total(10))
+            .await
+            .unwrap()
+            .job
+            .id;
+        let d = store
+            .enqueue(job(4), QueueLimits::total(10))
+            .await
+            .unwrap()
+            .job
+            .id;
         // The leases of a process that died have run out by the time the
         // next one starts (a shared store takes back only those).
         store.claim("w", Duration::ZERO).await.unwrap().unwrap();
@@ -341,11 +398,18 @@ pub async fn the_queue_has_a_capacity(backend: &impl Backend) {
     let ids: Vec<String> = {
         let mut ids = Vec::new();
         for n in 0..3 {
-            ids.push(store.enqueue(job(n), 3).await.unwrap().id);
+            ids.push(
+                store
+                    .enqueue(job(n), QueueLimits::total(3))
+                    .await
+                    .unwrap()
+                    .job
+                    .id,
+            );
         }
         ids
     };
-    match store.enqueue(job(3), 3).await {
+    match store.enqueue(job(3), QueueLimits::total(3)).await {
         Err(StoreError::QueueFull { capacity: 3 }) => {}
         other => panic!("expected QueueFull, got {other:?}"),
     }
@@ -364,15 +428,15 @@ pub async fn the_queue_has_a_capacity(backend: &impl Backend) {
 
     // Running, cancelled and finished jobs do not count.
     store.claim("w", LEASE).await.unwrap().unwrap();
-    store.enqueue(job(4), 3).await.unwrap();
-    assert!(store.enqueue(job(5), 3).await.is_err());
+    store.enqueue(job(4), QueueLimits::total(3)).await.unwrap();
+    assert!(store.enqueue(job(5), QueueLimits::total(3)).await.is_err());
     store.cancel(&ids[1]).await.unwrap();
-    store.enqueue(job(6), 3).await.unwrap();
-    assert!(store.enqueue(job(7), 3).await.is_err());
+    store.enqueue(job(6), QueueLimits::total(3)).await.unwrap();
+    assert!(store.enqueue(job(7), QueueLimits::total(3)).await.is_err());
     store.complete(&ids[0], "w", b"r", b"{}").await.unwrap();
-    assert!(store.enqueue(job(8), 3).await.is_err());
+    assert!(store.enqueue(job(8), QueueLimits::total(3)).await.is_err());
     assert!(matches!(
-        store.enqueue(job(9), 0).await,
+        store.enqueue(job(9), QueueLimits::total(0)).await,
         Err(StoreError::QueueFull { capacity: 0 })
     ));
 }
@@ -382,7 +446,7 @@ pub async fn concurrent_enqueues_respect_the_capacity(backend: &impl Backend) {
     let tasks: Vec<_> = (0..24)
         .map(|n| {
             let store = Arc::clone(&store);
-            tokio::spawn(async move { store.enqueue(job(n), 10).await })
+            tokio::spawn(async move { store.enqueue(job(n), QueueLimits::total(10)).await })
         })
         .collect();
     let mut accepted = 0;
@@ -402,7 +466,14 @@ pub async fn concurrent_claims_never_share_a_job(backend: &impl Backend) {
     let store = backend.open().await;
     let mut enqueued = HashSet::new();
     for n in 0..50 {
-        enqueued.insert(store.enqueue(job(n), 100).await.unwrap().id);
+        enqueued.insert(
+            store
+                .enqueue(job(n), QueueLimits::total(100))
+                .await
+                .unwrap()
+                .job
+                .id,
+        );
     }
     let tasks: Vec<_> = (0..8)
         .map(|t| {
@@ -437,7 +508,14 @@ pub async fn the_list_pages_newest_first(backend: &impl Backend) {
     let store = backend.open().await;
     let mut ids = Vec::new();
     for n in 0..23 {
-        ids.push(store.enqueue(job(n), 100).await.unwrap().id);
+        ids.push(
+            store
+                .enqueue(job(n), QueueLimits::total(100))
+                .await
+                .unwrap()
+                .job
+                .id,
+        );
     }
     // Jobs 0..5 run; 0 and 1 finish.
     for _ in 0..5 {
@@ -467,6 +545,7 @@ pub async fn the_list_pages_newest_first(backend: &impl Backend) {
             loop {
                 let page = store
                     .list(&ListQuery {
+                        tenant: None,
                         status,
                         limit,
                         after: after.clone(),
@@ -514,15 +593,20 @@ pub async fn the_list_pages_newest_first(backend: &impl Backend) {
     // Jobs enqueued while paging come before the cursor, not into later pages.
     let first = store
         .list(&ListQuery {
+            tenant: None,
             status: None,
             limit: 10,
             after: None,
         })
         .await
         .unwrap();
-    store.enqueue(job(99), 100).await.unwrap();
+    store
+        .enqueue(job(99), QueueLimits::total(100))
+        .await
+        .unwrap();
     let second = store
         .list(&ListQuery {
+            tenant: None,
             status: None,
             limit: 10,
             after: first.next.clone(),
@@ -535,6 +619,7 @@ pub async fn the_list_pages_newest_first(backend: &impl Backend) {
     for bad in ["", "abc", "12x", "1e3"] {
         let page = store
             .list(&ListQuery {
+                tenant: None,
                 status: None,
                 limit: 10,
                 after: Some(bad.into()),
@@ -545,6 +630,7 @@ pub async fn the_list_pages_newest_first(backend: &impl Backend) {
     }
     let page = store
         .list(&ListQuery {
+            tenant: None,
             status: None,
             limit: 0,
             after: None,
@@ -556,9 +642,24 @@ pub async fn the_list_pages_newest_first(backend: &impl Backend) {
 
 pub async fn delete_removes_jobs_and_their_data(backend: &impl Backend) {
     let store = backend.open().await;
-    let done = store.enqueue(job(1), 10).await.unwrap().id;
-    let running = store.enqueue(job(2), 10).await.unwrap().id;
-    let queued = store.enqueue(job(3), 10).await.unwrap().id;
+    let done = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
+    let running = store
+        .enqueue(job(2), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
+    let queued = store
+        .enqueue(job(3), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     store.claim("w", LEASE).await.unwrap().unwrap();
     store.claim("w", LEASE).await.unwrap().unwrap();
     store.complete(&done, "w", b"r", b"{}").await.unwrap();
@@ -596,10 +697,20 @@ pub async fn delete_removes_jobs_and_their_data(backend: &impl Backend) {
             .unwrap();
         page.next.expect("a next page").parse::<i64>().unwrap()
     };
-    let newest = store.enqueue(job(5), 10).await.unwrap().id;
+    let newest = store
+        .enqueue(job(5), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     let before = newest_cursor(Arc::clone(&store)).await;
     assert!(store.delete(&newest).await.unwrap());
-    let newer = store.enqueue(job(4), 10).await.unwrap().id;
+    let newer = store
+        .enqueue(job(4), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     let after = newest_cursor(Arc::clone(&store)).await;
     assert!(after > before, "cursor {after} after {before}");
     assert_eq!(
@@ -624,7 +735,14 @@ pub async fn counts_include_every_status(backend: &impl Backend) {
 
     let mut ids = Vec::new();
     for n in 0..6 {
-        ids.push(store.enqueue(job(n), 10).await.unwrap().id);
+        ids.push(
+            store
+                .enqueue(job(n), QueueLimits::total(10))
+                .await
+                .unwrap()
+                .job
+                .id,
+        );
     }
     for _ in 0..4 {
         store.claim("w", LEASE).await.unwrap().unwrap();
@@ -661,7 +779,12 @@ async fn let_zero_leases_expire() {
 
 pub async fn a_worker_that_lost_its_lease_writes_nothing(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    let id = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     store.claim("a", Duration::ZERO).await.unwrap().unwrap();
     let_zero_leases_expire().await;
     let expired = store.requeue_expired(3).await.unwrap();
@@ -708,7 +831,12 @@ pub async fn a_worker_that_lost_its_lease_writes_nothing(backend: &impl Backend)
 
 pub async fn heartbeats_keep_a_lease(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store.enqueue(job(1), 10).await.unwrap().id;
+    let id = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     store.claim("w", Duration::ZERO).await.unwrap().unwrap();
     // a heartbeat without progress renews the lease and keeps the progress
     assert!(
@@ -738,8 +866,18 @@ pub async fn heartbeats_keep_a_lease(backend: &impl Backend) {
 
 pub async fn expired_leases_fail_a_job_after_its_attempts(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store.enqueue(job(1), 10).await.unwrap().id;
-    let cancelled = store.enqueue(job(2), 10).await.unwrap().id;
+    let id = store
+        .enqueue(job(1), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
+    let cancelled = store
+        .enqueue(job(2), QueueLimits::total(10))
+        .await
+        .unwrap()
+        .job
+        .id;
     for attempt in 1..=2 {
         let (job, _) = store.claim("w", Duration::ZERO).await.unwrap().unwrap();
         assert_eq!((job.id.as_str(), job.attempts), (id.as_str(), attempt));
@@ -776,4 +914,163 @@ pub async fn expired_leases_fail_a_job_after_its_attempts(backend: &impl Backend
     let_zero_leases_expire().await;
     assert_eq!(store.requeue_expired(2).await.unwrap(), Expired::default());
     assert_eq!(status(&*store, &cancelled).await, JobStatus::Cancelled);
+}
+
+fn job_of(tenant: &str, n: usize) -> NewJob {
+    NewJob {
+        tenant: tenant.into(),
+        ..job(n)
+    }
+}
+
+fn keyed(tenant: &str, n: usize, key: &str, hash: &str) -> NewJob {
+    NewJob {
+        idempotency: Some(Idempotency {
+            key: key.into(),
+            request_hash: hash.into(),
+        }),
+        ..job_of(tenant, n)
+    }
+}
+
+pub async fn jobs_belong_to_their_tenant(backend: &impl Backend) {
+    let store = backend.open().await;
+    let cap = QueueLimits::total(10);
+    let a1 = store.enqueue(job_of("a", 1), cap).await.unwrap().job;
+    let b1 = store.enqueue(job_of("b", 2), cap).await.unwrap().job;
+    let a2 = store.enqueue(job_of("a", 3), cap).await.unwrap().job;
+    assert_eq!((a1.tenant.as_str(), b1.tenant.as_str()), ("a", "b"));
+    assert_eq!(store.get(&b1.id).await.unwrap().unwrap().tenant, "b");
+    let ids = |tenant: Option<&str>, status: Option<JobStatus>| {
+        let store = Arc::clone(&store);
+        let tenant = tenant.map(str::to_string);
+        async move {
+            store
+                .list(&ListQuery {
+                    tenant,
+                    status,
+                    limit: 10,
+                    after: None,
+                })
+                .await
+                .unwrap()
+                .jobs
+                .into_iter()
+                .map(|j| j.id)
+                .collect::<Vec<_>>()
+        }
+    };
+    assert_eq!(
+        ids(Some("a"), None).await,
+        vec![a2.id.clone(), a1.id.clone()]
+    );
+    assert_eq!(ids(Some("b"), None).await, vec![b1.id.clone()]);
+    assert!(ids(Some("c"), None).await.is_empty());
+    assert_eq!(ids(None, None).await.len(), 3);
+    // the status filter and the tenant filter combine
+    store.claim("w", LEASE).await.unwrap().unwrap();
+    assert_eq!(
+        ids(Some("a"), Some(JobStatus::Queued)).await,
+        vec![a2.id.clone()]
+    );
+    assert_eq!(
+        ids(Some("a"), Some(JobStatus::Running)).await,
+        vec![a1.id.clone()]
+    );
+    // paging within a tenant: the cursor of a's first page leads to a's rest
+    let page = store
+        .list(&ListQuery {
+            tenant: Some("a".into()),
+            status: None,
+            limit: 1,
+            after: None,
+        })
+        .await
+        .unwrap();
+    let rest = store
+        .list(&ListQuery {
+            tenant: Some("a".into()),
+            status: None,
+            limit: 5,
+            after: page.next,
+        })
+        .await
+        .unwrap();
+    assert_eq!(rest.jobs.len(), 1);
+    assert_eq!(rest.jobs[0].id, a1.id);
+    // a store reopened (a restarted process) keeps the tenants
+    let store = backend.open().await;
+    assert_eq!(store.get(&a2.id).await.unwrap().unwrap().tenant, "a");
+}
+
+pub async fn each_tenant_has_a_queue_limit(backend: &impl Backend) {
+    let store = backend.open().await;
+    let limits = QueueLimits {
+        capacity: 4,
+        per_tenant: 2,
+    };
+    let a = store.enqueue(job_of("a", 1), limits).await.unwrap().job;
+    store.enqueue(job_of("a", 2), limits).await.unwrap();
+    match store.enqueue(job_of("a", 3), limits).await {
+        Err(StoreError::TenantQueueFull { tenant, limit: 2 }) => assert_eq!(tenant, "a"),
+        other => panic!("expected TenantQueueFull, got {other:?}"),
+    }
+    // another tenant is not held back by a's queue
+    store.enqueue(job_of("b", 4), limits).await.unwrap();
+    store.enqueue(job_of("b", 5), limits).await.unwrap();
+    // a running job no longer counts against its tenant
+    let (claimed, _) = store.claim("w", LEASE).await.unwrap().unwrap();
+    assert_eq!(claimed.id, a.id);
+    store.enqueue(job_of("a", 6), limits).await.unwrap();
+    // the total capacity still holds over every tenant
+    match store.enqueue(job_of("c", 7), limits).await {
+        Err(StoreError::QueueFull { capacity: 4 }) => {}
+        other => panic!("expected QueueFull, got {other:?}"),
+    }
+}
+
+pub async fn an_idempotency_key_enqueues_once(backend: &impl Backend) {
+    let store = backend.open().await;
+    let cap = QueueLimits::total(3);
+    let first = store.enqueue(keyed("a", 1, "k1", "h1"), cap).await.unwrap();
+    assert!(!first.replayed);
+    // the same key and request: the same job, nothing new queued
+    let again = store.enqueue(keyed("a", 1, "k1", "h1"), cap).await.unwrap();
+    assert!(again.replayed);
+    assert_eq!(again.job.id, first.job.id);
+    assert_eq!(store.counts().await.unwrap()[0], (JobStatus::Queued, 1));
+    // the same key with another request: a conflict naming the job
+    match store.enqueue(keyed("a", 2, "k1", "h2"), cap).await {
+        Err(StoreError::IdempotencyConflict { key, job_id }) => {
+            assert_eq!(
+                (key.as_str(), job_id.as_str()),
+                ("k1", first.job.id.as_str())
+            );
+        }
+        other => panic!("expected IdempotencyConflict, got {other:?}"),
+    }
+    // keys are per tenant
+    let other = store.enqueue(keyed("b", 1, "k1", "h1"), cap).await.unwrap();
+    assert!(!other.replayed);
+    assert_ne!(other.job.id, first.job.id);
+    // a replay is answered even when the queue is full, and whatever the
+    // job's status has become
+    store.enqueue(job_of("c", 3), cap).await.unwrap();
+    assert!(matches!(
+        store.enqueue(job_of("c", 4), cap).await,
+        Err(StoreError::QueueFull { .. })
+    ));
+    store.claim("w", LEASE).await.unwrap().unwrap();
+    store
+        .complete(&first.job.id, "w", b"r", b"{}")
+        .await
+        .unwrap();
+    let later = store.enqueue(keyed("a", 1, "k1", "h1"), cap).await.unwrap();
+    assert!(later.replayed);
+    assert_eq!(later.job.status, JobStatus::Succeeded);
+    // a deleted job frees its key
+    assert!(store.delete(&first.job.id).await.unwrap());
+    let fresh = store.enqueue(keyed("a", 9, "k1", "h9"), cap).await.unwrap();
+    assert!(!fresh.replayed);
+    assert_ne!(fresh.job.id, first.job.id);
 }

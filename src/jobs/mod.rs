@@ -13,5 +13,6 @@ pub use postgres::PostgresStore;
 pub use spec::{JobSpec, MeshInfo};
 pub use sqlite::SqliteStore;
 pub use store::{
-    CancelOutcome, JobError, JobPage, JobRecord, JobStatus, JobStore, ListQuery, NewJob, StoreError,
+    ANONYMOUS_TENANT, CancelOutcome, Enqueued, Idempotency, JobError, JobPage, JobRecord,
+    JobStatus, JobStore, ListQuery, NewJob, QueueLimits, StoreError,
 };

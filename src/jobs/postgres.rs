@@ -38,8 +38,8 @@ use tokio_util::sync::CancellationToken;
 
 use super::rows::{self, job_columns, now_ms};
 use super::store::{
-    CancelOutcome, Expired, JobError, JobPage, JobRecord, JobStatus, JobStore, LEASE_EXPIRED,
-    ListQuery, NewJob, StoreError,
+    CancelOutcome, Enqueued, Expired, JobError, JobPage, JobRecord, JobStatus, JobStore,
+    LEASE_EXPIRED, ListQuery, NewJob, QueueLimits, StoreError,
 };
 use crate::solver::IterationInfo;
 
@@ -140,34 +140,63 @@ impl PostgresStore {
 
 #[async_trait::async_trait]
 impl JobStore for PostgresStore {
-    async fn enqueue(&self, job: NewJob, queue_capacity: usize) -> Result<JobRecord, StoreError> {
+    async fn enqueue(&self, job: NewJob, limits: QueueLimits) -> Result<Enqueued, StoreError> {
         let spec = serde_json::to_string(&job.spec)
             .map_err(|e| StoreError::Backend(format!("cannot encode the job spec: {e}")))?;
         let id = uuid::Uuid::new_v4().to_string();
         let mut tx = self.begin().await?;
+        // one enqueue at a time: the counts and the idempotency check hold
+        // until the commit
         sqlx::query("SELECT pg_advisory_xact_lock($1)")
             .bind(ENQUEUE_LOCK)
             .execute(&mut *tx)
             .await
             .map_err(db)?;
-        let queued: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE status = 'queued'")
-            .fetch_one(&mut *tx)
+        if let Some(key) = &job.idempotency {
+            let row = sqlx::query(concat!(
+                "SELECT request_hash, ",
+                job_columns!(),
+                " FROM jobs WHERE tenant = $1 AND idempotency_key = $2"
+            ))
+            .bind(&job.tenant)
+            .bind(&key.key)
+            .fetch_optional(&mut *tx)
             .await
             .map_err(db)?;
-        if usize::try_from(queued).unwrap_or(usize::MAX) >= queue_capacity {
-            tx.rollback().await.map_err(db)?;
-            return Err(StoreError::QueueFull {
-                capacity: queue_capacity,
-            });
+            if let Some(row) = row {
+                tx.rollback().await.map_err(db)?;
+                return rows::replay(&row, key, db);
+            }
         }
+        let (queued, mine): (i64, i64) = sqlx::query_as(
+            "SELECT COUNT(*), COUNT(*) FILTER (WHERE tenant = $1) FROM jobs \
+             WHERE status = 'queued'",
+        )
+        .bind(&job.tenant)
+        .fetch_one(&mut *tx)
+        .await
+        .map_err(db)?;
+        if let Err(e) = rows::check_queue(queued, mine, &job.tenant, limits) {
+            tx.rollback().await.map_err(db)?;
+            return Err(e);
+        }
+        let (key, hash) = job
+            .idempotency
+            .as_ref()
+            .map(|i| (i.key.as_str(), i.request_hash.as_str()))
+            .unzip();
         let row = sqlx::query(concat!(
-            "INSERT INTO jobs (id, seq, status, spec, created_at_ms) \
-             VALUES ($1, nextval('job_seq'), 'queued', $2, $3) RETURNING ",
+            "INSERT INTO jobs (id, seq, tenant, status, spec, created_at_ms, \
+             idempotency_key, request_hash) \
+             VALUES ($1, nextval('job_seq'), $2, 'queued', $3, $4, $5, $6) RETURNING ",
             job_columns!()
         ))
         .bind(&id)
+        .bind(&job.tenant)
         .bind(&spec)
         .bind(now_ms())
+        .bind(key)
+        .bind(hash)
         .fetch_one(&mut *tx)
         .await
         .map_err(db)?;
@@ -184,7 +213,10 @@ impl JobStore for PostgresStore {
             .map_err(db)?;
         let record = record(&row)?;
         tx.commit().await.map_err(db)?;
-        Ok(record)
+        Ok(Enqueued {
+            job: record,
+            replayed: false,
+        })
     }
 
     async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
@@ -213,9 +245,11 @@ impl JobStore for PostgresStore {
         let rows = sqlx::query(concat!(
             "SELECT ",
             job_columns!(),
-            " FROM jobs WHERE ($1::TEXT IS NULL OR status = $1) AND seq < $2 \
-             ORDER BY seq DESC LIMIT $3"
+            " FROM jobs WHERE ($1::TEXT IS NULL OR tenant = $1) \
+             AND ($2::TEXT IS NULL OR status = $2) AND seq < $3 \
+             ORDER BY seq DESC LIMIT $4"
         ))
+        .bind(query.tenant.as_deref())
         .bind(query.status.map(JobStatus::as_str))
         .bind(before)
         .bind(fetch)
@@ -671,10 +705,12 @@ mod tests {
         first
             .enqueue(
                 NewJob {
+                    tenant: "a".into(),
                     spec: serde_json::json!({}),
                     input: vec![0, 159, 146, 150, 255],
+                    idempotency: None,
                 },
-                1,
+                QueueLimits::total(1),
             )
             .await
             .unwrap();

@@ -5,12 +5,15 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use sqlx::{ColumnIndex, Decode, Row, Type};
 
-use super::store::{JobError, JobPage, JobRecord, JobStatus, ListQuery, StoreError};
+use super::store::{
+    Enqueued, Idempotency, JobError, JobPage, JobRecord, JobStatus, ListQuery, QueueLimits,
+    StoreError,
+};
 
 /// The columns of a [`JobRecord`] (and `seq`), in `SELECT` and `RETURNING` lists.
 macro_rules! job_columns {
     () => {
-        "id, seq, status, spec, created_at_ms, started_at_ms, finished_at_ms, progress, \
+        "id, seq, tenant, status, spec, created_at_ms, started_at_ms, finished_at_ms, progress, \
          error_kind, error_message, attempts, cancel_requested"
     };
 }
@@ -67,6 +70,7 @@ where
         }),
         attempts: u32::try_from(attempts).map_err(|e| corrupt("attempt count", &e))?,
         cancel_requested: row.try_get("cancel_requested").map_err(db)?,
+        tenant: row.try_get("tenant").map_err(db)?,
         id,
     })
 }
@@ -132,4 +136,57 @@ pub(super) fn status_counts(
 /// When a lease of `lease` taken at `now_ms` runs out (ms since the epoch).
 pub(super) fn lease_end(now_ms: i64, lease: std::time::Duration) -> i64 {
     now_ms.saturating_add(i64::try_from(lease.as_millis()).unwrap_or(i64::MAX))
+}
+
+/// The answer to a submission whose idempotency key its tenant has used
+/// before, from the earlier job's row ([`job_columns!`] and `request_hash`):
+/// that job again when the request is the same, else a conflict.
+pub(super) fn replay<'r, R>(
+    row: &'r R,
+    key: &Idempotency,
+    db: fn(sqlx::Error) -> StoreError,
+) -> Result<Enqueued, StoreError>
+where
+    R: Row,
+    &'r str: ColumnIndex<R>,
+    String: Decode<'r, R::Database> + Type<R::Database>,
+    i64: Decode<'r, R::Database> + Type<R::Database>,
+    bool: Decode<'r, R::Database> + Type<R::Database>,
+{
+    let job = record(row, db)?;
+    let hash: Option<String> = row.try_get("request_hash").map_err(db)?;
+    if hash.as_deref() == Some(key.request_hash.as_str()) {
+        Ok(Enqueued {
+            job,
+            replayed: true,
+        })
+    } else {
+        Err(StoreError::IdempotencyConflict {
+            key: key.key.clone(),
+            job_id: job.id,
+        })
+    }
+}
+
+/// Whether one more job fits the queue, given `queued` jobs waiting in all
+/// and `mine` of them the tenant's.
+pub(super) fn check_queue(
+    queued: i64,
+    mine: i64,
+    tenant: &str,
+    limits: QueueLimits,
+) -> Result<(), StoreError> {
+    let count = |n: i64| usize::try_from(n).unwrap_or(usize::MAX);
+    if count(queued) >= limits.capacity {
+        return Err(StoreError::QueueFull {
+            capacity: limits.capacity,
+        });
+    }
+    if count(mine) >= limits.per_tenant {
+        return Err(StoreError::TenantQueueFull {
+            tenant: tenant.to_string(),
+            limit: limits.per_tenant,
+        });
+    }
+    Ok(())
 }

@@ -19,8 +19,8 @@ use sqlx::{Row, Sqlite, SqlitePool, Transaction};
 
 use super::rows::{self, job_columns, now_ms};
 use super::store::{
-    CancelOutcome, Expired, JobError, JobPage, JobRecord, JobStatus, JobStore, LEASE_EXPIRED,
-    ListQuery, NewJob, StoreError,
+    CancelOutcome, Enqueued, Expired, JobError, JobPage, JobRecord, JobStatus, JobStore,
+    LEASE_EXPIRED, ListQuery, NewJob, QueueLimits, StoreError,
 };
 use crate::solver::IterationInfo;
 
@@ -148,35 +148,61 @@ impl SqliteStore {
 
 #[async_trait::async_trait]
 impl JobStore for SqliteStore {
-    async fn enqueue(&self, job: NewJob, queue_capacity: usize) -> Result<JobRecord, StoreError> {
+    async fn enqueue(&self, job: NewJob, limits: QueueLimits) -> Result<Enqueued, StoreError> {
         let spec = serde_json::to_string(&job.spec)
             .map_err(|e| StoreError::Backend(format!("cannot encode the job spec: {e}")))?;
         let id = uuid::Uuid::new_v4().to_string();
         let mut tx = self.write().await?;
-        let queued: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE status = 'queued'")
-            .fetch_one(&mut *tx)
+        if let Some(key) = &job.idempotency {
+            let row = sqlx::query(concat!(
+                "SELECT request_hash, ",
+                job_columns!(),
+                " FROM jobs WHERE tenant = ? AND idempotency_key = ?"
+            ))
+            .bind(&job.tenant)
+            .bind(&key.key)
+            .fetch_optional(&mut *tx)
             .await
             .map_err(db)?;
-        if usize::try_from(queued).unwrap_or(usize::MAX) >= queue_capacity {
+            if let Some(row) = row {
+                tx.rollback().await.map_err(db)?;
+                return rows::replay(&row, key, db);
+            }
+        }
+        let (queued, mine): (i64, i64) = sqlx::query_as(
+            "SELECT COUNT(*), COALESCE(SUM(tenant = ?), 0) FROM jobs WHERE status = 'queued'",
+        )
+        .bind(&job.tenant)
+        .fetch_one(&mut *tx)
+        .await
+        .map_err(db)?;
+        if let Err(e) = rows::check_queue(queued, mine, &job.tenant, limits) {
             tx.rollback().await.map_err(db)?;
-            return Err(StoreError::QueueFull {
-                capacity: queue_capacity,
-            });
+            return Err(e);
         }
         let seq: i64 =
             sqlx::query_scalar("UPDATE job_seq SET last = last + 1 WHERE id = 1 RETURNING last")
                 .fetch_one(&mut *tx)
                 .await
                 .map_err(db)?;
+        let (key, hash) = job
+            .idempotency
+            .as_ref()
+            .map(|i| (i.key.as_str(), i.request_hash.as_str()))
+            .unzip();
         let row = sqlx::query(concat!(
-            "INSERT INTO jobs (id, seq, status, spec, created_at_ms) \
-             VALUES (?, ?, 'queued', ?, ?) RETURNING ",
+            "INSERT INTO jobs (id, seq, tenant, status, spec, created_at_ms, \
+             idempotency_key, request_hash) \
+             VALUES (?, ?, ?, 'queued', ?, ?, ?, ?) RETURNING ",
             job_columns!()
         ))
         .bind(&id)
         .bind(seq)
+        .bind(&job.tenant)
         .bind(&spec)
         .bind(now_ms())
+        .bind(key)
+        .bind(hash)
         .fetch_one(&mut *tx)
         .await
         .map_err(db)?;
@@ -188,7 +214,10 @@ impl JobStore for SqliteStore {
             .map_err(db)?;
         let record = record(&row)?;
         tx.commit().await.map_err(db)?;
-        Ok(record)
+        Ok(Enqueued {
+            job: record,
+            replayed: false,
+        })
     }
 
     async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
@@ -215,29 +244,19 @@ impl JobStore for SqliteStore {
                 next: None,
             });
         };
-        let rows = match query.status {
-            Some(status) => sqlx::query(concat!(
-                "SELECT ",
-                job_columns!(),
-                " FROM jobs WHERE status = ? AND seq < ? ORDER BY seq DESC LIMIT ?"
-            ))
-            .bind(status.as_str())
-            .bind(before)
-            .bind(fetch)
-            .fetch_all(&self.pool)
-            .await
-            .map_err(db)?,
-            None => sqlx::query(concat!(
-                "SELECT ",
-                job_columns!(),
-                " FROM jobs WHERE seq < ? ORDER BY seq DESC LIMIT ?"
-            ))
-            .bind(before)
-            .bind(fetch)
-            .fetch_all(&self.pool)
-            .await
-            .map_err(db)?,
-        };
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            job_columns!(),
+            " FROM jobs WHERE (?1 IS NULL OR tenant = ?1) AND (?2 IS NULL OR status = ?2) \
+             AND seq < ?3 ORDER BY seq DESC LIMIT ?4"
+        ))
+        .bind(query.tenant.as_deref())
+        .bind(query.status.map(JobStatus::as_str))
+        .bind(before)
+        .bind(fetch)
+        .fetch_all(&self.pool)
+        .await
+        .map_err(db)?;
         rows::page(&rows, query.limit, db)
     }
 
@@ -619,16 +638,28 @@ mod tests {
 
     fn job(n: usize) -> NewJob {
         NewJob {
+            tenant: "a".into(),
             spec: serde_json::json!({ "surface": "plane", "n": n }),
             input: format!("mesh {n}").into_bytes(),
+            idempotency: None,
         }
     }
 
     #[tokio::test]
     async fn deleting_a_job_deletes_its_data_and_seqs_are_not_reused() {
         let (_dir, store) = fresh().await;
-        let first = store.enqueue(job(1), 10).await.unwrap().id;
-        let second = store.enqueue(job(2), 10).await.unwrap().id;
+        let first = store
+            .enqueue(job(1), QueueLimits::total(10))
+            .await
+            .unwrap()
+            .job
+            .id;
+        let second = store
+            .enqueue(job(2), QueueLimits::total(10))
+            .await
+            .unwrap()
+            .job
+            .id;
         assert!(store.delete(&first).await.unwrap());
         assert!(store.delete(&second).await.unwrap());
         let blobs: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM job_data")
@@ -636,7 +667,7 @@ mod tests {
             .await
             .unwrap();
         assert_eq!(blobs, 0);
-        store.enqueue(job(3), 10).await.unwrap();
+        store.enqueue(job(3), QueueLimits::total(10)).await.unwrap();
         let seqs: Vec<i64> = sqlx::query_scalar("SELECT seq FROM jobs")
             .fetch_all(&store.pool)
             .await
@@ -647,7 +678,12 @@ mod tests {
     #[tokio::test]
     async fn an_in_memory_store_works_and_is_shared_by_its_users() {
         let store = Arc::new(SqliteStore::open_in_memory().await.unwrap());
-        let id = store.enqueue(job(1), 10).await.unwrap().id;
+        let id = store
+            .enqueue(job(1), QueueLimits::total(10))
+            .await
+            .unwrap()
+            .job
+            .id;
         let other = Arc::clone(&store);
         let claimed =
             tokio::spawn(async move { other.claim("w", Duration::from_secs(60)).await.unwrap() })

@@ -71,15 +71,23 @@ impl std::fmt::Display for JobStatus {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JobError {
     /// A stable word: `invalid_input` (the job's input cannot be solved),
-    /// `solver` (the solver broke an invariant), `internal`.
+    /// `solver` (the solver broke an invariant), `timeout` (it ran longer
+    /// than the job time limit), `lease_expired`, `internal`.
     pub kind: String,
     pub message: String,
 }
+
+/// The tenant of jobs submitted to a service that runs without tokens
+/// (`--insecure-no-auth`, or on a loopback address), and of jobs stored
+/// before tenants existed.
+pub const ANONYMOUS_TENANT: &str = "anonymous";
 
 /// A job as stored.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct JobRecord {
     pub id: String,
+    /// Who submitted it: only this tenant sees it.
+    pub tenant: String,
     pub status: JobStatus,
     /// What to do: `{"surface": …, "params": …, "mesh": {"nodes", "cells", "source"}}`.
     pub spec: serde_json::Value,
@@ -96,16 +104,58 @@ pub struct JobRecord {
     pub cancel_requested: bool,
 }
 
-/// A job to enqueue: its description and its input mesh (JSON mesh format).
+/// A job to enqueue: its tenant, its description and its input mesh (JSON
+/// mesh format), and the idempotency key it was submitted under, if any.
 #[derive(Clone, Debug)]
 pub struct NewJob {
+    pub tenant: String,
     pub spec: serde_json::Value,
     pub input: Vec<u8>,
+    pub idempotency: Option<Idempotency>,
+}
+
+/// An `Idempotency-Key` and the digest of the request it came with: the same
+/// key from the same tenant enqueues at most one job, as long as that job is
+/// stored (a deleted job frees its key).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Idempotency {
+    pub key: String,
+    /// A digest of what was asked (spec and input), to tell a retry of the
+    /// same request from a different request under a reused key.
+    pub request_hash: String,
+}
+
+/// How many jobs may wait in the queue: in all, and per tenant.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct QueueLimits {
+    pub capacity: usize,
+    pub per_tenant: usize,
+}
+
+impl QueueLimits {
+    /// `capacity` jobs in all, with no tenant bound below it.
+    pub fn total(capacity: usize) -> QueueLimits {
+        QueueLimits {
+            capacity,
+            per_tenant: capacity,
+        }
+    }
+}
+
+/// What [`JobStore::enqueue`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Enqueued {
+    pub job: JobRecord,
+    /// The request repeated an earlier one under the same idempotency key:
+    /// `job` is that earlier job, and nothing new was queued.
+    pub replayed: bool,
 }
 
 /// A page of the job list, newest first.
 #[derive(Clone, Debug, Default)]
 pub struct ListQuery {
+    /// Only this tenant's jobs (`None`: every tenant's, for operators and tests).
+    pub tenant: Option<String>,
     pub status: Option<JobStatus>,
     /// At most this many jobs (the caller bounds it).
     pub limit: usize,
@@ -149,6 +199,10 @@ pub const LEASE_EXPIRED: &str = "lease_expired";
 pub enum StoreError {
     #[error("the queue is full ({capacity} jobs waiting)")]
     QueueFull { capacity: usize },
+    #[error("tenant '{tenant}' has {limit} jobs waiting, its limit")]
+    TenantQueueFull { tenant: String, limit: usize },
+    #[error("the Idempotency-Key '{key}' was used for job {job_id} with a different request")]
+    IdempotencyConflict { key: String, job_id: String },
     #[error("the job store is unavailable: {0}")]
     Unavailable(String),
     #[error("the job store failed: {0}")]
@@ -160,8 +214,14 @@ pub enum StoreError {
 /// Persistent jobs. Every method is atomic.
 #[async_trait::async_trait]
 pub trait JobStore: Send + Sync + 'static {
-    /// Adds a queued job, unless `queue_capacity` jobs are already queued.
-    async fn enqueue(&self, job: NewJob, queue_capacity: usize) -> Result<JobRecord, StoreError>;
+    /// Adds a queued job, unless `limits.capacity` jobs are already queued
+    /// ([`StoreError::QueueFull`]) or `limits.per_tenant` of its tenant's
+    /// ([`StoreError::TenantQueueFull`]). With an idempotency key the tenant
+    /// has used before, nothing is added: the earlier job comes back
+    /// (`replayed`) if the request hash matches, else
+    /// [`StoreError::IdempotencyConflict`]; a replay is answered even when
+    /// the queue is full.
+    async fn enqueue(&self, job: NewJob, limits: QueueLimits) -> Result<Enqueued, StoreError>;
     async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError>;
     /// Jobs newest first (in the order they were enqueued), optionally of one status.
     async fn list(&self, query: &ListQuery) -> Result<JobPage, StoreError>;

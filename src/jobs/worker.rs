@@ -78,7 +78,13 @@ pub struct WorkerContext {
     pub observer: Arc<dyn JobObserver>,
     /// How long a claim lasts unless renewed; renewed every third of it.
     pub lease: Duration,
+    /// How long one attempt at a job may run; then it fails with
+    /// [`TIMEOUT`] and the worker takes the next job.
+    pub job_timeout: Duration,
 }
+
+/// The error kind of a job that ran longer than the job time limit.
+pub const TIMEOUT: &str = "timeout";
 
 /// Starts `n` worker tasks.
 /// Starts the task that takes back jobs whose lease has expired (their worker,
@@ -247,6 +253,9 @@ async fn run_job(ctx: &WorkerContext, worker: &str, job: JobRecord, input: Vec<u
     let mut tick = tokio::time::interval(PROGRESS_INTERVAL);
     let mut user_cancel = false;
     let mut shutting_down = false;
+    let mut timed_out = false;
+    let deadline = tokio::time::sleep(ctx.job_timeout);
+    tokio::pin!(deadline);
     let mut renewed = Instant::now();
     let outcome = loop {
         tokio::select! {
@@ -271,6 +280,10 @@ async fn run_job(ctx: &WorkerContext, worker: &str, job: JobRecord, input: Vec<u
                 shutting_down = true;
                 cancel.store(true, Ordering::SeqCst);
             }
+            _ = &mut deadline, if !timed_out => {
+                timed_out = true;
+                cancel.store(true, Ordering::SeqCst);
+            }
         }
     };
     ctx.running.remove(&id);
@@ -286,7 +299,8 @@ async fn run_job(ctx: &WorkerContext, worker: &str, job: JobRecord, input: Vec<u
         warn!(error = %e, "cannot record progress");
     }
     // a cancel set by DELETE on this node, without the store's flag yet
-    let user_cancel = user_cancel || (cancel.load(Ordering::SeqCst) && !shutting_down);
+    let user_cancel =
+        user_cancel || (cancel.load(Ordering::SeqCst) && !shutting_down && !timed_out);
     let seconds = started.elapsed().as_secs_f64();
     let status = match outcome {
         Ok(Ok((result, report))) => match ctx.store.complete(&id, worker, &result, &report).await {
@@ -297,6 +311,19 @@ async fn run_job(ctx: &WorkerContext, worker: &str, job: JobRecord, input: Vec<u
                 "store_error"
             }
         },
+        Ok(Err((_, true))) if timed_out && !user_cancel && !shutting_down => {
+            let iteration = last.map_or(0, |i| i.iteration);
+            let err = job_error(
+                TIMEOUT,
+                format!(
+                    "the job ran longer than its time limit of {} s (stopped at iteration {iteration})",
+                    ctx.job_timeout.as_secs()
+                ),
+            );
+            let _ = ctx.store.fail(&id, worker, &err).await;
+            warn!(seconds, "job timed out");
+            "timeout"
+        }
         Ok(Err((_, true))) if shutting_down && !user_cancel => {
             let _ = ctx.store.requeue(&id, worker).await;
             info!("job handed back to the queue for shutdown");
