@@ -29,8 +29,26 @@ info:
       numbers in this document are the defaults.
     - A store that cannot be reached gives 503 (`store-unavailable`) with
       `Retry-After: 5`; a failing store gives 500 (`internal`).
+    - Authentication: every `/v1` route (and `/metrics`, unless it is served
+      on its own `--metrics-addr`) needs `Authorization: Bearer <token>` when
+      the service has a tokens file (`--tokens`); without a valid token it
+      answers 401 (`missing-token` or `invalid-token`) with a
+      `WWW-Authenticate: Bearer` challenge, before the body is read. A token
+      names a tenant; every job belongs to the tenant that submitted it, and
+      another tenant's job answers 404 exactly as a job that does not exist.
+      Without a tokens file (on a loopback address, or with
+      `--insecure-no-auth`) every request is the `anonymous` tenant's and the
+      header is ignored. `/healthz` and `/readyz` are always open.
+    - A `Content-Length` over `--max-body-bytes` is refused with 413 before
+      any of the body is read; a body without a declared length is cut off
+      with 413 once it passes the limit. A body that does not arrive within
+      `--body-timeout` (120 s) gives 408 (`request-timeout`); a connection
+      whose request headers do not arrive within `--header-timeout` (10 s) is
+      closed.
 servers:
   - url: http://127.0.0.1:8080
+security:
+  - bearerAuth: []
 tags:
   - name: jobs
     description: Adaptation jobs, their results, reports and progress.
@@ -57,6 +75,25 @@ paths:
         The mesh must lie in the surface's domain and be consistently
         oriented (a mesh clockwise as a whole is reversed; folded cells are
         allowed and untangled).
+
+        With an `Idempotency-Key`, a submission the tenant has made before
+        under the same key (the same surface, parameters and mesh, whatever
+        the transport) queues nothing and answers 202 with the job the first
+        one created and `Idempotent-Replayed: true`, even when the queue is
+        full; the same key with a different request gives 422
+        (`idempotency-key-reused`). A key is bound to its job while the job
+        is stored: deleting the job frees it. A tenant with
+        `--max-queued-per-tenant` (100) jobs queued gets 429.
+      parameters:
+        - name: Idempotency-Key
+          in: header
+          required: false
+          description: A key the client chooses per request (a UUID, say), to retry it safely.
+          schema:
+            type: string
+            minLength: 1
+            maxLength: 255
+            pattern: '^[!-~]+$'
       requestBody:
         required: true
         content:
@@ -85,6 +122,8 @@ paths:
               mesh:
                 contentType: model/gltf-binary, model/gltf+json, application/json
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '202':
           description: |
             Queued. `Location` is the job's URL; the body is its id, status
@@ -92,6 +131,10 @@ paths:
           headers:
             Location:
               $ref: '#/components/headers/Location'
+            Idempotent-Replayed:
+              description: '`true` when the answer is the job of an earlier submission with the same `Idempotency-Key`.'
+              schema:
+                const: 'true'
           content:
             application/json:
               schema:
@@ -129,12 +172,16 @@ paths:
               description: The job's progress as Server-Sent Events.
         '400':
           $ref: '#/components/responses/BadRequestSubmission'
+        '408':
+          $ref: '#/components/responses/RequestTimeout'
         '413':
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
           $ref: '#/components/responses/UnsupportedMediaTypeSubmission'
         '422':
           $ref: '#/components/responses/UnprocessableSubmission'
+        '429':
+          $ref: '#/components/responses/TooManyQueued'
         '500':
           $ref: '#/components/responses/InternalError'
         '503':
@@ -171,6 +218,8 @@ paths:
           schema:
             type: string
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: One page of jobs.
           content:
@@ -192,6 +241,8 @@ paths:
       tags: [jobs]
       summary: A job's status and progress
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: The job.
           content:
@@ -216,6 +267,8 @@ paths:
         solve stops within one iteration and writes nothing). To cancel a job
         and keep it, use `POST /v1/jobs/{id}/cancel`.
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '204':
           description: The job is deleted.
         '400':
@@ -241,6 +294,8 @@ paths:
           the job becomes `cancelled`.
         - A finished job cannot be cancelled: 409 (`already-finished`).
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: The job was queued and is now cancelled.
           content:
@@ -308,6 +363,8 @@ paths:
             type: string
             enum: [json, glb, gltf]
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: The adapted mesh.
           headers:
@@ -350,6 +407,8 @@ paths:
       tags: [jobs]
       summary: The adaptation report of a succeeded job
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: The report (`api/schemas/report.schema.json`).
           content:
@@ -397,6 +456,8 @@ paths:
         data: {"id":"…","status":"succeeded",…}
         ```
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: An event stream; each event's data is a `Job` (or `{}` for a deleted job's `end`).
           headers:
@@ -485,6 +546,8 @@ paths:
             enum: [adapted, initial]
             default: adapted
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: The picture.
           content:
@@ -530,6 +593,8 @@ paths:
                     cells: [[0, 1, 4, 3], [1, 2, 5, 4], [3, 4, 7, 6], [4, 5, 8], [4, 8, 7]]
                   surface: {kind: builtin, name: table}
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: The quality report.
           content:
@@ -538,6 +603,8 @@ paths:
                 $ref: '#/components/schemas/QualityReport'
         '400':
           $ref: '#/components/responses/BadRequestJson'
+        '408':
+          $ref: '#/components/responses/RequestTimeout'
         '413':
           $ref: '#/components/responses/PayloadTooLarge'
         '415':
@@ -553,6 +620,8 @@ paths:
       tags: [meshes]
       summary: The built-in surfaces
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: The catalog.
           content:
@@ -564,6 +633,7 @@ paths:
     get:
       operationId: healthz
       tags: [operations]
+      security: []
       summary: The process answers
       responses:
         '200':
@@ -582,6 +652,7 @@ paths:
     get:
       operationId: readyz
       tags: [operations]
+      security: []
       summary: The job store answers
       responses:
         '200':
@@ -609,11 +680,16 @@ paths:
         `beltrami_`): `jobs{status}` (gauge, read from the store on each
         scrape), `queue_depth` (gauge), `job_duration_seconds{status}`
         (histogram of the time a worker spent on a job, by outcome:
-        `succeeded`, `failed`, `cancelled`, `requeued`, `superseded`,
+        `succeeded`, `failed`, `timeout`, `cancelled`, `requeued`, `superseded`,
         `store_error`), `http_request_duration_seconds{method,route,status}`
         (histogram) and `http_requests_total{method,route,status}` (counter),
         `route` being the route template or `unmatched`. Ends with `# EOF`.
+        With a tokens file it needs a token (any tenant's) on the API's
+        address; with `--metrics-addr` it is served, open, on that address
+        only, and the API's address answers 404 here.
       responses:
+        '401':
+          $ref: '#/components/responses/Unauthorized'
         '200':
           description: The exposition text.
           content:
@@ -626,6 +702,14 @@ paths:
           $ref: '#/components/responses/ServiceUnavailableStore'
 
 components:
+  securitySchemes:
+    bearerAuth:
+      type: http
+      scheme: bearer
+      description: |
+        A token from the service's tokens file (`--tokens FILE`: one
+        `tenant:sha256-hex-of-token` a line). The token names the tenant the
+        request acts for.
   parameters:
     JobId:
       name: id
@@ -659,6 +743,64 @@ components:
         type: string
 
   responses:
+    Unauthorized:
+      description: No bearer token (`missing-token`), or one that is not valid (`invalid-token`).
+      headers:
+        WWW-Authenticate:
+          description: '`Bearer realm="beltrami"`, with `error="invalid_token"` or `error="invalid_request"` when a token was given.'
+          schema:
+            type: string
+      content:
+        application/problem+json:
+          schema:
+            allOf:
+              - $ref: '#/components/schemas/Problem'
+              - properties:
+                  type:
+                    enum:
+                      - urn:beltrami:problem:missing-token
+                      - urn:beltrami:problem:invalid-token
+                  title:
+                    const: Unauthorized
+                  status:
+                    const: 401
+                not:
+                  required: [field]
+    RequestTimeout:
+      description: The body did not arrive within `--body-timeout`.
+      content:
+        application/problem+json:
+          schema:
+            allOf:
+              - $ref: '#/components/schemas/Problem'
+              - properties:
+                  type:
+                    const: urn:beltrami:problem:request-timeout
+                  title:
+                    const: Request timeout
+                  status:
+                    const: 408
+                not:
+                  required: [field]
+    TooManyQueued:
+      description: The tenant has `--max-queued-per-tenant` jobs queued already.
+      headers:
+        Retry-After:
+          $ref: '#/components/headers/RetryAfter'
+      content:
+        application/problem+json:
+          schema:
+            allOf:
+              - $ref: '#/components/schemas/Problem'
+              - properties:
+                  type:
+                    const: urn:beltrami:problem:tenant-queue-full
+                  title:
+                    const: Too many queued jobs
+                  status:
+                    const: 429
+                not:
+                  required: [field]
     BadRequestSubmission:
       description: Malformed JSON (`invalid-json`), an unreadable body (`invalid-body`) or a malformed multipart body or a part without a name (`invalid-multipart`).
       content:
@@ -825,7 +967,10 @@ components:
         `invalid-params` (`params` or `params.<name>`), `invalid-uv_source`
         (`uv_source`), `invalid-mesh` (`mesh`, `mesh.generate`),
         `limit-exceeded` (`mesh`: too many nodes or cells;
-        `params.max_iterations`: over `--max-iterations`).
+        `params.max_iterations`: over `--max-iterations`),
+        `invalid-idempotency-key` and `idempotency-key-reused`
+        (`Idempotency-Key`: not 1 to 255 visible ASCII characters; used
+        before by this tenant with a different request).
       content:
         application/problem+json:
           schema:
@@ -841,6 +986,8 @@ components:
                       - urn:beltrami:problem:invalid-uv_source
                       - urn:beltrami:problem:invalid-mesh
                       - urn:beltrami:problem:limit-exceeded
+                      - urn:beltrami:problem:invalid-idempotency-key
+                      - urn:beltrami:problem:idempotency-key-reused
                   title:
                     const: Invalid input
                   status:
@@ -1436,9 +1583,9 @@ components:
       additionalProperties: false
       properties:
         kind:
-          description: '`invalid_input` (the mesh or surface could not be used), `solver` (the solve broke down), `lease_expired` (its worker stopped renewing its lease on each of its attempts), `internal`.'
+          description: '`invalid_input` (the mesh or surface could not be used), `solver` (the solve broke down), `timeout` (the attempt ran longer than `--job-timeout`, 3600 s), `lease_expired` (its worker stopped renewing its lease on each of its attempts), `internal`.'
           type: string
-          enum: [invalid_input, solver, lease_expired, internal]
+          enum: [invalid_input, solver, timeout, lease_expired, internal]
         message:
           type: string
 
