@@ -1673,7 +1673,7 @@ components:
           type: integer
           minimum: 0
         stop_reason:
-          description: '`converged` (displacement ≤ tolerance), `no_improvement` (`best`: no better iterate for `patience` iterations), `max_iterations`, `fold_guard` (a step would have folded a cell even after damping).'
+          description: '`converged` (displacement ≤ tolerance), `no_improvement` (`best`: no better iterate for `patience` iterations), `max_iterations`, `fold_guard` (a step would have folded a cell, or made one degenerate, even after damping).'
           type: string
           enum: [converged, no_improvement, max_iterations, fold_guard]
         damped_steps:

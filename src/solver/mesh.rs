@@ -129,6 +129,36 @@ pub fn is_folded(uv: &[[f64; 2]], cell: &Cell) -> bool {
     (0..k).any(|i| signed_area(uv[n[i]], uv[n[(i + 1) % k]], uv[n[(i + k - 1) % k]]) <= 0.0)
 }
 
+/// How thin a cell may become before it counts as degenerate: twice the area
+/// of its smallest corner triangle over the square of its longest edge (see
+/// [`is_degenerate`]).
+pub const DEGENERATE_RATIO: f64 = 1e-8;
+
+/// A cell is degenerate when it is folded ([`is_folded`]) or so thin that the
+/// smallest cross product of its corner triangles (twice their signed area)
+/// is at most [`DEGENERATE_RATIO`] times the square of its longest edge.
+///
+/// A cell that is not degenerate can be integrated on its own vertices: at
+/// every point of its master element |det J| > DEGENERATE_RATIO / 2 · tr(JᵀJ).
+/// (A triangle's J holds two of its edges. A bilinear quad's det J is affine
+/// in (ξ, η), so at least its smallest corner value, a quarter of the smallest
+/// corner cross product; each column of J is at most half the longest edge.)
+/// That is far above the 1e-12 below which
+/// [`super::target_metric::diffusion`] gives up, for every quadratic
+/// target-metric term I + c ∇f∇fᵀ of condition number below 2.5e7.
+pub fn is_degenerate(uv: &[[f64; 2]], cell: &Cell) -> bool {
+    let n = cell.nodes();
+    let k = n.len();
+    let mut min_cross = f64::INFINITY;
+    let mut max_edge_sq: f64 = 0.0;
+    for i in 0..k {
+        let (p, q, r) = (uv[n[i]], uv[n[(i + 1) % k]], uv[n[(i + k - 1) % k]]);
+        min_cross = min_cross.min(2.0 * signed_area(p, q, r));
+        max_edge_sq = max_edge_sq.max((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2));
+    }
+    min_cross <= DEGENERATE_RATIO * max_edge_sq
+}
+
 /// Number of folded cells of `cells` at the positions `uv`.
 pub fn count_folded(uv: &[[f64; 2]], cells: &[Cell]) -> usize {
     cells.iter().filter(|c| is_folded(uv, c)).count()
@@ -492,6 +522,29 @@ mod tests {
             m.validate(&unit()),
             Err(MeshError::InconsistentOrientation { .. })
         ));
+    }
+
+    #[test]
+    fn thin_and_folded_cells_are_degenerate() {
+        let uv = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [0.5, 1e-9]];
+        let square = Cell::Quad([0, 1, 2, 3]);
+        assert!(!is_degenerate(&uv, &square));
+        assert!(!is_degenerate(&uv, &Cell::Tri([0, 1, 2])));
+        // a sliver: positive area, so not folded, but 2 × area / edge² = 1e-9
+        let sliver = Cell::Tri([0, 1, 4]);
+        assert!(!is_folded(&uv, &sliver) && is_degenerate(&uv, &sliver));
+        // a quad with one corner almost straight
+        let mut flat = uv.clone();
+        flat[2] = [1.0, 1e-9];
+        assert!(!is_folded(&flat, &square) && is_degenerate(&flat, &square));
+        // folded and clockwise cells are degenerate too
+        assert!(is_degenerate(&uv, &Cell::Tri([0, 2, 1])));
+        let mut folded = uv.clone();
+        folded[2] = [0.2, 0.2];
+        assert!(is_folded(&folded, &square) && is_degenerate(&folded, &square));
+        // the measure does not depend on the cell's size
+        let tiny: Vec<[f64; 2]> = uv.iter().map(|p| [1e-6 * p[0], 1e-6 * p[1]]).collect();
+        assert!(!is_degenerate(&tiny, &square) && is_degenerate(&tiny, &sliver));
     }
 
     #[test]

@@ -25,12 +25,14 @@
 //!
 //! ## Fold safety
 //! An iterate that would fold a cell that was not folded before (a corner
-//! triangle with non-positive signed area in (u, v)), or put a node outside the
-//! domain, is damped: the step is halved, up to [`MAX_HALVINGS`] times, until
-//! no new fold appears. If no damped step is valid the run stops with the last
-//! valid iterate (`stop_reason: fold_guard`). The report counts damped steps.
-//! Folded input cells are not "new" folds: the coarse-grained metric untangles
-//! them (planar untangling on a convex domain with a fixed boundary).
+//! triangle with non-positive signed area in (u, v)), make such a cell
+//! degenerate (a sliver the next assembly could not integrate; see
+//! [`is_degenerate`]), or put a node outside the domain, is damped: the step
+//! is halved, up to [`MAX_HALVINGS`] times, until no new fold appears. If no
+//! damped step is valid the run stops with the last valid iterate
+//! (`stop_reason: fold_guard`). The report counts damped steps. Folded (or
+//! degenerate) input cells are not "new" folds: the coarse-grained metric
+//! untangles them (planar untangling on a convex domain with a fixed boundary).
 
 use std::time::Instant;
 
@@ -39,7 +41,7 @@ use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
 use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem};
-use super::mesh::{Cell, Mesh, Topology, is_folded};
+use super::mesh::{Cell, Mesh, Topology, is_degenerate};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
 use super::target_metric::{Seams, reference_positions};
@@ -88,7 +90,7 @@ pub enum StopReason {
     NoImprovement,
     /// `max_iterations` were run.
     MaxIterations,
-    /// A step would have folded a cell even after damping.
+    /// A step would have folded a cell (or made it degenerate) even after damping.
     FoldGuard,
 }
 
@@ -147,11 +149,15 @@ pub struct IterationRecord {
     pub step: f64,
 }
 
-/// True when `next` folds a cell that `was_folded` says was not folded, or
-/// puts a node outside the domain.
+/// True when `next` folds or degenerates a cell that `was_degenerate` says
+/// was neither ([`is_degenerate`]), or puts a node outside the domain.
+///
+/// Degenerate, not only folded: at a large λ² a step may shrink a cell by
+/// orders of magnitude while its corner triangles stay positive, and the next
+/// assembly cannot integrate a cell that thin.
 fn creates_fold(
     mesh: &Mesh,
-    was_folded: &[bool],
+    was_degenerate: &[bool],
     next: &[[f64; 2]],
     surface: &dyn Surface,
 ) -> bool {
@@ -160,8 +166,8 @@ fn creates_fold(
         || mesh
             .cells
             .par_iter()
-            .zip(was_folded)
-            .any(|(c, &was)| !was && is_folded(next, c))
+            .zip(was_degenerate)
+            .any(|(c, &was)| !was && is_degenerate(next, c))
 }
 
 /// Runs the Picard iteration on a validated mesh. Called by [`super::adapt`]
@@ -233,7 +239,11 @@ pub(super) fn run(
     let mut cur = mesh.uv.clone();
     let mut xyz = quality::positions(surface, &cur);
     let (initial, _) = quality::evaluate(&mesh.cells, &cur, &xyz);
-    let mut folded: Vec<bool> = mesh.cells.par_iter().map(|c| is_folded(&cur, c)).collect();
+    let mut degenerate: Vec<bool> = mesh
+        .cells
+        .par_iter()
+        .map(|c| is_degenerate(&cur, c))
+        .collect();
     let mut best = (initial.folded_cells, initial.mean_deviation_deg, 0usize);
     let mut best_uv = cur.clone();
     let mut reference = Vec::with_capacity(cur.len());
@@ -271,7 +281,7 @@ pub(super) fn run(
         }
         // fold safety: halve the step until no new fold appears
         let mut step = 1.0;
-        if creates_fold(mesh, &folded, &next, surface) {
+        if creates_fold(mesh, &degenerate, &next, surface) {
             let mut ok = false;
             for _ in 0..MAX_HALVINGS {
                 step *= 0.5;
@@ -281,7 +291,7 @@ pub(super) fn run(
                     .for_each(|(t, (c, n))| {
                         *t = [c[0] + step * (n[0] - c[0]), c[1] + step * (n[1] - c[1])];
                     });
-                if !creates_fold(mesh, &folded, &trial, surface) {
+                if !creates_fold(mesh, &degenerate, &trial, surface) {
                     ok = true;
                     break;
                 }
@@ -300,10 +310,10 @@ pub(super) fn run(
             .reduce(|| 0.0, f64::max);
         std::mem::swap(&mut cur, &mut next);
         iterations = it;
-        folded
+        degenerate
             .par_iter_mut()
             .zip(&mesh.cells)
-            .for_each(|(f, c)| *f = is_folded(&cur, c));
+            .for_each(|(f, c)| *f = is_degenerate(&cur, c));
         lap(&mut phases.fold_guard);
         quality::positions_into(surface, &cur, &mut xyz);
         let (mean, nfolded) = quality::mean_deviation(&mesh.cells, &cur, &xyz);
@@ -692,6 +702,84 @@ mod tests {
             )
             .unwrap();
             assert_eq!(a.report.final_quality.folded_cells, 0, "{metric:?}");
+        }
+    }
+
+    /// Found by the property `unfolded_input_never_folds`
+    /// (`tests/properties.rs`; shrunk: a 116-point Delaunay mesh on a cubic
+    /// graph, Euclidean metric, λ² ≈ 2.9, fixed boundary). At large λ² the
+    /// driving term collapses a cell: every corner triangle stayed positive,
+    /// so the fold guard took each step, but the cell's area fell 10–30× an
+    /// iteration until the next assembly found it degenerate (det J ≈ 1e-16)
+    /// and the run failed. These unjittered meshes fail the same way; the
+    /// guard now damps a step that makes a cell degenerate, and the run ends
+    /// on a mesh the assembly accepts.
+    #[test]
+    fn steps_that_collapse_a_cell_are_damped() {
+        use super::super::TargetMetric::{Coarse, Euclidean};
+        use super::super::mesh::is_degenerate;
+        let (fixed, sliding) = (BoundaryCondition::Fixed, BoundaryCondition::Sliding);
+        let saddle = Builtin::MonkeySaddle.domain();
+        let table = Builtin::Table.domain();
+        let corkscrew = Builtin::Corkscrew.domain();
+        for (surface, mesh, metric, boundary, lambda2) in [
+            (
+                Builtin::MonkeySaddle,
+                generate::split_triangles(&saddle, 9, 9, Diagonal::MainDiagonal).unwrap(),
+                Coarse,
+                sliding,
+                10.0,
+            ),
+            (
+                Builtin::Table,
+                generate::split_triangles(&table, 9, 9, Diagonal::AntiDiagonal).unwrap(),
+                Euclidean,
+                fixed,
+                3.0,
+            ),
+            (
+                Builtin::Corrugated,
+                generate::structured(&Builtin::Corrugated.domain(), 9, 9).unwrap(),
+                Euclidean,
+                sliding,
+                3.0,
+            ),
+            (
+                Builtin::Corkscrew,
+                generate::delaunay(&corkscrew, 60, 1).unwrap(),
+                Coarse,
+                sliding,
+                1.0,
+            ),
+        ] {
+            let p = Params {
+                metric,
+                ..params(lambda2, boundary, StopRule::Iterations, 30)
+            };
+            let a = adapt(
+                &mesh,
+                &surface,
+                &p,
+                Parallelism::Sequential,
+                &mut NoProgress,
+            )
+            .unwrap_or_else(|e| panic!("{}: {e}", surface.name()));
+            let r = &a.report;
+            assert!(
+                r.damped_steps > 0 || r.stop_reason == StopReason::FoldGuard,
+                "{}: {:?} after {} iterations",
+                surface.name(),
+                r.stop_reason,
+                r.iterations
+            );
+            assert_eq!(r.final_quality.folded_cells, 0, "{}", surface.name());
+            for (k, c) in a.mesh.cells.iter().enumerate() {
+                assert!(
+                    !is_degenerate(&a.mesh.uv, c),
+                    "{}: cell {k}",
+                    surface.name()
+                );
+            }
         }
     }
 
