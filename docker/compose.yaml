@@ -3,7 +3,8 @@
 #     one process with its embedded SQLite store (the default);
 #   docker compose -f docker/compose.yaml --profile scale-out up --scale worker=4
 #     PostgreSQL, two API nodes (no workers) for your load balancer, and
-#     worker processes that run the jobs (see docs/DEPLOYMENT.md).
+#     worker processes that run the jobs (see docs/DEPLOYMENT.md); the API
+#     nodes need a tokens file, docker/tokens (tenant:sha256-of-token lines).
 x-beltrami: &beltrami
   build:
     context: ..
@@ -26,6 +27,10 @@ x-store: &store
   BELTRAMI_LEASE_SECONDS: "30"
   BELTRAMI_MAX_ATTEMPTS: "3"
 
+x-api: &api
+  <<: *store
+  BELTRAMI_TOKENS: /run/secrets/tokens
+
 x-after-postgres: &after-postgres
   postgres:
     condition: service_healthy
@@ -35,13 +40,17 @@ services:
   beltrami:
     <<: *beltrami
     ports:
-      # published on the host's loopback only: the API has no authentication
+      # published on the host's loopback only, and served without tokens
+      # (every client is the `anonymous` tenant); to serve a network, drop
+      # BELTRAMI_INSECURE_NO_AUTH and give a tokens file as the API nodes
+      # below do
       - "127.0.0.1:8080:8080"
     volumes:
       - beltrami-data:/data
     environment:
       RUST_LOG: info
       BELTRAMI_LOG_FORMAT: json
+      BELTRAMI_INSECURE_NO_AUTH: "true"
 
   # --- scale-out on PostgreSQL ------------------------------------------
   postgres:
@@ -64,7 +73,8 @@ services:
     profiles: [scale-out]
     depends_on: *after-postgres
     command: ["serve", "--workers", "0"]
-    environment: *store
+    environment: *api
+    secrets: [tokens]
     ports:
       - "127.0.0.1:8081:8080"
 
@@ -73,7 +83,8 @@ services:
     profiles: [scale-out]
     depends_on: *after-postgres
     command: ["serve", "--workers", "0"]
-    environment: *store
+    environment: *api
+    secrets: [tokens]
     ports:
       - "127.0.0.1:8082:8080"
 
@@ -88,6 +99,10 @@ services:
       BELTRAMI_WORKERS: "1"
     deploy:
       replicas: 2
+
+secrets:
+  tokens:
+    file: ./tokens
 
 volumes:
   beltrami-data:

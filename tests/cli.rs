@@ -1077,6 +1077,40 @@ fn bad_input_worker_roles_without_a_shared_store() {
     );
 }
 
+/// An API on an address other hosts reach needs tokens (or an explicit
+/// `--insecure-no-auth`), and a tokens file with a fault is named by line.
+#[test]
+fn bad_input_an_open_api_or_a_bad_tokens_file() {
+    let w = Work::new();
+    assert_bad_input(
+        &w,
+        &["serve", "--addr", "0.0.0.0:0", "--data", "d"],
+        "without authentication",
+    );
+    assert_bad_input(
+        &w,
+        &["serve", "--addr", "[::]:0", "--data", "d"],
+        "--insecure-no-auth",
+    );
+    w.write("tokens", "# ok\nacme:0123\n");
+    assert_bad_input(
+        &w,
+        &["serve", "--tokens", "tokens", "--data", "d"],
+        "tokens file line 2",
+    );
+    w.write("empty", "# nothing\n");
+    assert_bad_input(
+        &w,
+        &["serve", "--tokens", "empty", "--data", "d"],
+        "no tokens",
+    );
+    assert_bad_input(
+        &w,
+        &["serve", "--tokens", "missing", "--data", "d"],
+        "cannot read the tokens file",
+    );
+}
+
 /// `beltrami bench` prints one header and one row a mesh, with its node and
 /// cell counts; `--linear-solver multigrid` works on a small mesh.
 #[test]

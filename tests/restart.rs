@@ -1,5 +1,6 @@
 //! Durability of the real binary: `kill -9` while a job runs and two wait,
-//! then a restart on the same data folder; and a graceful SIGTERM.
+//! then a restart on the same data folder; a graceful SIGTERM; and the crash
+//! harness, SIGKILLs at random moments while 50 jobs are submitted and run.
 
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
@@ -283,7 +284,225 @@ fn an_api_node_and_two_worker_processes_share_a_postgres_store() {
     }
 }
 
+/// A small deterministic generator for the harness's random moments
+/// (xorshift64*), seeded from the clock or `BELTRAMI_CRASH_SEED`.
+struct Moments(u64);
+
+impl Moments {
+    fn new() -> Moments {
+        let seed = std::env::var("BELTRAMI_CRASH_SEED")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or_else(|| {
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .unwrap()
+                    .as_nanos() as u64
+            });
+        eprintln!("crash harness seed: {seed} (BELTRAMI_CRASH_SEED to replay)");
+        Moments(seed | 1)
+    }
+
+    /// Uniform in `lo..hi` milliseconds.
+    fn millis(&mut self, lo: u64, hi: u64) -> Duration {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        let r = self.0.wrapping_mul(0x2545_f491_4f6c_dd1d);
+        Duration::from_millis(lo + r % (hi - lo))
+    }
+}
+
+/// The harness's jobs: 50 different ones (grids, surfaces, λ², lengths), of
+/// a few hundred milliseconds each.
+fn harness_jobs() -> Vec<Value> {
+    (0..50)
+        .map(|k| {
+            json!({
+                "mesh": {"generate": format!("structured:{}x{}", 31 + 2 * (k % 6), 16 + k % 4)},
+                "surface": {"kind": "builtin", "name": ["corkscrew", "table", "monkey_saddle"][k % 3]},
+                "params": {
+                    "lambda2": 0.0005 + 0.0001 * k as f64,
+                    "boundary": "sliding",
+                    "max_iterations": 60 + 4 * k,
+                    "stop": "iterations"
+                }
+            })
+        })
+        .collect()
+}
+
+/// Submits job `k` under the idempotency key `harness-k` to whichever
+/// service `base` names now, retrying through refused connections and
+/// lost answers until a 202 comes back: its job id.
+fn submit_until_accepted(base: &std::sync::Mutex<String>, k: usize, body: &Value) -> String {
+    let client = client();
+    loop {
+        let url = format!("{}/v1/jobs", base.lock().unwrap());
+        match client
+            .post(url)
+            .header("Idempotency-Key", format!("harness-{k}"))
+            .json(body)
+            .send()
+        {
+            Ok(r) if r.status() == 202 => {
+                return r.json::<Value>().unwrap()["id"]
+                    .as_str()
+                    .unwrap()
+                    .to_string();
+            }
+            Ok(r) => assert!(
+                r.status().is_server_error(),
+                "job {k}: unexpected {}",
+                r.status()
+            ),
+            Err(_) => {} // the service was killed under the request
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Every job of the list, following the pages.
+fn all_jobs(s: &Service) -> Vec<Value> {
+    let mut out = Vec::new();
+    let mut next = Some("/v1/jobs?limit=20".to_string());
+    while let Some(path) = next {
+        let page: Value = client()
+            .get(format!("{}{path}", s.base))
+            .send()
+            .unwrap()
+            .json()
+            .unwrap();
+        out.extend(page["jobs"].as_array().unwrap().iter().cloned());
+        next = page["links"]["next"].as_str().map(str::to_string);
+    }
+    out
+}
+
+fn result_of(s: &Service, id: &str) -> Vec<u8> {
+    let r = client()
+        .get(format!("{}/v1/jobs/{id}/result", s.base))
+        .send()
+        .unwrap();
+    assert_eq!(r.status(), 200, "result of {id}");
+    r.bytes().unwrap().to_vec()
+}
+
+/// The crash harness: 50 jobs submitted (with idempotency keys, retried
+/// through the crashes) while the service is SIGKILLed at random moments at
+/// least 5 times and restarted on the same data folder. Every accepted job
+/// ends `succeeded`, exactly once (one job per key, no job the client did
+/// not get an id for), with a result identical, byte for byte, to the same
+/// job's on an undisturbed service.
+fn sigkill_at_random_moments_loses_and_repeats_no_job(store: Store) {
+    const KILLS: usize = 6;
+    let jobs = harness_jobs();
+    let dir = tempfile::tempdir().unwrap();
+
+    // the undisturbed run
+    let reference: Vec<Vec<u8>> = {
+        let backing = Backing::new(store);
+        let mut s = launch("serve", &dir.path().join("reference"), &backing, "2");
+        let base = std::sync::Mutex::new(s.base.clone());
+        let ids: Vec<String> = (0..jobs.len())
+            .map(|k| submit_until_accepted(&base, k, &jobs[k]))
+            .collect();
+        let out = ids
+            .iter()
+            .map(|id| {
+                wait(&s, id, Duration::from_secs(300), |j| {
+                    j["status"] == "succeeded"
+                });
+                result_of(&s, id)
+            })
+            .collect();
+        s.child.kill().unwrap();
+        s.child.wait().unwrap();
+        out
+    };
+
+    // the same jobs, with SIGKILLs
+    let backing = Backing::new(store);
+    let data = dir.path().join("crashing");
+    let mut s = launch("serve", &data, &backing, "2");
+    let base = std::sync::Arc::new(std::sync::Mutex::new(s.base.clone()));
+    let submitter = {
+        let (base, jobs) = (base.clone(), jobs.clone());
+        std::thread::spawn(move || {
+            (0..jobs.len())
+                .map(|k| {
+                    let id = submit_until_accepted(&base, k, &jobs[k]);
+                    std::thread::sleep(Duration::from_millis(15));
+                    id
+                })
+                .collect::<Vec<String>>()
+        })
+    };
+    let mut moments = Moments::new();
+    let mut running_at_kill = Vec::new();
+    for _ in 0..KILLS {
+        std::thread::sleep(moments.millis(150, 900));
+        let running = client()
+            .get(format!("{}/v1/jobs?status=running", s.base))
+            .send()
+            .ok()
+            .and_then(|r| r.json::<Value>().ok())
+            .map_or(0, |v| v["jobs"].as_array().map_or(0, Vec::len));
+        running_at_kill.push(running);
+        s.child.kill().unwrap(); // SIGKILL
+        s.child.wait().unwrap();
+        s = launch("serve", &data, &backing, "2");
+        *base.lock().unwrap() = s.base.clone();
+    }
+    let accepted = submitter.join().unwrap();
+
+    let deadline = Instant::now() + Duration::from_secs(600);
+    let listed = loop {
+        let listed = all_jobs(&s);
+        if listed.len() == accepted.len() && listed.iter().all(|j| j["status"] == "succeeded") {
+            break listed;
+        }
+        assert!(
+            listed
+                .iter()
+                .all(|j| j["status"] != "failed" && j["status"] != "cancelled"),
+            "a job did not succeed: {listed:?}"
+        );
+        assert!(Instant::now() < deadline, "jobs did not finish: {listed:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    // exactly the accepted jobs, each once
+    let mut listed_ids: Vec<&str> = listed.iter().map(|j| j["id"].as_str().unwrap()).collect();
+    listed_ids.sort_unstable();
+    let mut accepted_ids: Vec<&str> = accepted.iter().map(String::as_str).collect();
+    accepted_ids.sort_unstable();
+    accepted_ids.dedup();
+    assert_eq!(accepted_ids.len(), 50, "one job per idempotency key");
+    assert_eq!(listed_ids, accepted_ids);
+    for (k, id) in accepted.iter().enumerate() {
+        assert!(
+            result_of(&s, id) == reference[k],
+            "job {k} ({id}): its result differs from the undisturbed run's"
+        );
+    }
+    let rerun = listed
+        .iter()
+        .filter(|j| j["attempts"].as_u64() > Some(1))
+        .count();
+    eprintln!(
+        "crash harness: {KILLS} SIGKILLs, running jobs at each kill {running_at_kill:?}, \
+         {rerun} of 50 jobs ran more than once, every result identical"
+    );
+    assert!(
+        running_at_kill.iter().any(|&n| n > 0),
+        "no kill landed while a job ran: {running_at_kill:?}"
+    );
+    s.child.kill().unwrap();
+    s.child.wait().unwrap();
+}
+
 on_both_stores!(
+    sigkill_at_random_moments_loses_and_repeats_no_job,
     kill_9_loses_no_accepted_job,
     kill_9_then_restart_finishes_the_running_job,
     sigterm_hands_the_running_job_back_and_exits,
