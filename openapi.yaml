@@ -1521,7 +1521,7 @@ components:
           pattern: '^/v1/jobs/[^/]+/preview\.png$'
 
     JobAccepted:
-      description: A job just queued.
+      description: A job just queued, or, answering a repeated submission (`Idempotent-Replayed`), the job the first one created.
       type: object
       required: [id, status, links]
       additionalProperties: false
@@ -1529,7 +1529,8 @@ components:
         id:
           type: string
         status:
-          const: queued
+          description: '`queued` for a new job; the job''s status now for a replay.'
+          $ref: '#/components/schemas/JobStatus'
         links:
           $ref: '#/components/schemas/Links'
 

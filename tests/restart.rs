@@ -318,9 +318,10 @@ impl Moments {
 fn harness_jobs() -> Vec<Value> {
     (0..50)
         .map(|k| {
+            let surface = ["corkscrew", "table", "monkey_saddle"][k % 3];
             json!({
                 "mesh": {"generate": format!("structured:{}x{}", 31 + 2 * (k % 6), 16 + k % 4)},
-                "surface": {"kind": "builtin", "name": ["corkscrew", "table", "monkey_saddle"][k % 3]},
+                "surface": {"kind": "builtin", "name": surface},
                 "params": {
                     "lambda2": 0.0005 + 0.0001 * k as f64,
                     "boundary": "sliding",
