@@ -91,11 +91,39 @@ impl SqliteStore {
         let pool = SqlitePoolOptions::new()
             .max_connections(POOL_SIZE)
             .acquire_timeout(ACQUIRE_TIMEOUT)
+            // After SQLITE_FULL or SQLITE_IOERR, SQLite rolls the transaction
+            // back by itself; the ROLLBACK that sqlx then sends fails, and
+            // sqlx goes on counting a transaction on that connection, so its
+            // every later BEGIN would fail. Such a connection is closed
+            // rather than handed out again.
+            .before_acquire(|conn, _| {
+                Box::pin(async move { Ok(!sqlx::Connection::is_in_transaction(conn)) })
+            })
             .connect_with(options)
             .await
             .map_err(|e| cannot_open(&e))?;
         MIGRATOR.run(&pool).await.map_err(|e| cannot_open(&e))?;
-        Ok(SqliteStore { pool })
+        let store = SqliteStore { pool };
+        store.probe_write().await.map_err(|e| cannot_open(&e))?;
+        Ok(store)
+    }
+
+    /// A write that changes nothing, rolled back: a store on a read-only
+    /// folder or file (whose schema is already there, so the migrations
+    /// wrote nothing) fails here, at start, rather than at its first job.
+    async fn probe_write(&self) -> Result<(), String> {
+        let mut tx = self.write().await.map_err(|e| e.to_string())?;
+        let probe = sqlx::query("UPDATE job_seq SET last = last WHERE id = 1")
+            .execute(&mut *tx)
+            .await;
+        let _ = tx.rollback().await;
+        match probe {
+            Ok(_) => Ok(()),
+            Err(sqlx::Error::Database(d)) if d.code().as_deref() == Some("8") => {
+                Err("the database is read-only (a read-only folder or file?)".into())
+            }
+            Err(e) => Err(e.to_string()),
+        }
     }
 
     /// A store in memory, gone when it is dropped (tests, trials). It has a
@@ -634,6 +662,68 @@ mod tests {
             .await
             .unwrap();
         (dir, store)
+    }
+
+    /// Sets `PRAGMA max_page_count` on every connection of the pool.
+    async fn limit_pages(store: &SqliteStore, pages: i64) {
+        let mut held = Vec::new();
+        for _ in 0..POOL_SIZE {
+            let mut conn = store.pool.acquire().await.unwrap();
+            sqlx::query(&format!("PRAGMA max_page_count = {pages}"))
+                .execute(&mut *conn)
+                .await
+                .unwrap();
+            held.push(conn);
+        }
+    }
+
+    /// A full disk (here: SQLite's page limit reached) makes writes fail
+    /// as "unavailable" (503 to clients), leaves what was stored readable
+    /// and the database intact, and the store works again once there is
+    /// room (the connection whose transaction SQLite rolled back is not
+    /// reused).
+    #[tokio::test]
+    async fn a_full_disk_is_unavailable_and_loses_nothing() {
+        let (_dir, store) = fresh().await;
+        let kept = store
+            .enqueue(job(1), QueueLimits::total(10))
+            .await
+            .unwrap()
+            .job;
+        let pages: i64 = sqlx::query_scalar("PRAGMA page_count")
+            .fetch_one(&store.pool)
+            .await
+            .unwrap();
+        limit_pages(&store, pages).await;
+        let big = NewJob {
+            input: vec![7; 1 << 20],
+            ..job(2)
+        };
+        match store.enqueue(big.clone(), QueueLimits::total(10)).await {
+            Err(StoreError::Unavailable(m)) => assert!(m.contains("full"), "{m}"),
+            other => panic!("expected Unavailable, got {other:?}"),
+        }
+        assert_eq!(store.get(&kept.id).await.unwrap().unwrap(), kept);
+        assert_eq!(store.input(&kept.id).await.unwrap().unwrap(), b"mesh 1");
+        assert_eq!(store.counts().await.unwrap()[0], (JobStatus::Queued, 1));
+        let check: String = sqlx::query_scalar("PRAGMA integrity_check")
+            .fetch_one(&store.pool)
+            .await
+            .unwrap();
+        assert_eq!(check, "ok");
+        limit_pages(&store, 1_073_741_823).await;
+        store.enqueue(big, QueueLimits::total(100)).await.unwrap();
+        // every connection of the pool can write again
+        for n in 0..2 * POOL_SIZE as usize {
+            store
+                .enqueue(job(10 + n), QueueLimits::total(100))
+                .await
+                .unwrap();
+        }
+        assert_eq!(
+            store.counts().await.unwrap()[0],
+            (JobStatus::Queued, 2 + 2 * POOL_SIZE as u64)
+        );
     }
 
     fn job(n: usize) -> NewJob {
