@@ -943,3 +943,47 @@ async fn oversized_and_slow_requests_are_cut_off() {
     assert_eq!(s.finished(&id).await["status"], "succeeded");
     s.stop().await;
 }
+
+/// With `--metrics-addr`, `/metrics` is served there, open even when the API
+/// needs tokens, and the API's address has no `/metrics`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn metrics_can_have_an_address_of_their_own() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let metrics: std::net::SocketAddr = format!("127.0.0.1:{port}").parse().unwrap();
+    let (tokens, acme, _) = tokens_file();
+    let path = tokens.path().to_path_buf();
+    let s = Server::start(Store::Sqlite, move |c| {
+        c.tokens = Some(path);
+        c.metrics_addr = Some(metrics);
+    })
+    .await;
+    let r = s
+        .client
+        .get(format!("http://{metrics}/metrics"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert!(r.text().await.unwrap().contains("beltrami_jobs"));
+    let r = s
+        .client
+        .get(s.url("/metrics"))
+        .bearer_auth(acme)
+        .send()
+        .await
+        .unwrap();
+    assert_problem(r, 404, "no such route").await;
+    // the metrics address has nothing else
+    let r = s
+        .client
+        .get(format!("http://{metrics}/v1/jobs"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 404);
+    s.stop().await;
+}
