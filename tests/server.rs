@@ -847,6 +847,11 @@ async fn oversized_and_slow_requests_are_cut_off() {
     assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
     assert!(answer.contains("application/problem+json"), "{answer}");
     assert!(answer.contains("the limit is 1048576"), "{answer}");
+    // the body stays unread, so the connection cannot carry another request
+    assert!(
+        answer.to_ascii_lowercase().contains("connection: close"),
+        "{answer}"
+    );
 
     // The same through reqwest, on the JSON and the quality routes.
     for path in ["/v1/jobs", "/v1/quality"] {

@@ -221,7 +221,26 @@ pub async fn require_tenant(
     mut req: Request,
     next: Next,
 ) -> Result<Response, ApiError> {
-    let tenant = state.auth.tenant(req.headers())?;
+    let tenant = match state.auth.tenant(req.headers()) {
+        Ok(t) => t,
+        Err(e) => {
+            use axum::response::IntoResponse;
+            let mut res = e.into_response();
+            // the body, if any, stays unread: the connection closes after this
+            let has_body = req
+                .headers()
+                .get(header::CONTENT_LENGTH)
+                .is_some_and(|v| v.as_bytes() != b"0")
+                || req.headers().contains_key(header::TRANSFER_ENCODING);
+            if has_body {
+                res.headers_mut().insert(
+                    header::CONNECTION,
+                    axum::http::HeaderValue::from_static("close"),
+                );
+            }
+            return Ok(res);
+        }
+    };
     req.extensions_mut().insert(tenant);
     Ok(next.run(req).await)
 }

@@ -205,6 +205,12 @@ impl IntoResponse for ApiError {
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
         );
+        // A 413 or 408 leaves the request body unread: the connection cannot
+        // carry another request, and saying so keeps a client from sending
+        // its next one into a connection the server is closing.
+        if matches!(self.0.status, 408 | 413) {
+            h.insert(header::CONNECTION, HeaderValue::from_static("close"));
+        }
         if let Some(s) = self.0.retry_after {
             h.insert(header::RETRY_AFTER, HeaderValue::from(s));
         }
