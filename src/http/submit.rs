@@ -312,6 +312,56 @@ pub fn sniff(content_type: Option<&str>, file_name: Option<&str>, bytes: &[u8]) 
     }
 }
 
+/// The `spec` part of a multipart submission, read and checked.
+pub struct SpecPart {
+    pub surface_spec: SurfaceSpec,
+    pub surface: Box<dyn Surface>,
+    pub params: Params,
+    /// Where the (u, v) of a glTF mesh part come from.
+    pub uv_source: UvSource,
+}
+
+/// Reads the `spec` part of a multipart submission: the JSON request without
+/// `mesh`, with an optional `uv_source`.
+pub fn spec_part(bytes: &[u8], limits: &Limits) -> ApiResult<SpecPart> {
+    let raw = read_request(bytes, "spec")?;
+    if raw.mesh.is_some() {
+        return Err(ApiError::invalid(
+            "invalid-request",
+            "spec.mesh",
+            "with multipart, the mesh goes in the `mesh` part, not in `spec`",
+        ));
+    }
+    let (surface_spec, surface) = surface_of(raw.surface)?;
+    let params = params_of(raw.params, limits)?;
+    let uv_source: UvSourceSpec = match raw.uv_source {
+        Some(r) => serde_json::from_str(r.get()).map_err(|e| json_error(e, "uv_source"))?,
+        None => UvSourceSpec::default(),
+    };
+    let uv_source = match uv_source {
+        UvSourceSpec::Texcoord => UvSource::Texcoord,
+        UvSourceSpec::PositionXy => UvSource::PositionXy,
+        UvSourceSpec::Project => UvSource::Project {
+            tolerance: PROJECT_TOLERANCE,
+        },
+    };
+    Ok(SpecPart {
+        surface_spec,
+        surface,
+        params,
+        uv_source,
+    })
+}
+
+/// The glTF size limits that go with the service's mesh limits: welding
+/// merges vertices, so a file may have more vertices than the mesh has nodes.
+pub fn gltf_limits(limits: &Limits) -> GltfLimits {
+    GltfLimits {
+        max_vertices: limits.max_nodes.saturating_mul(8),
+        max_triangles: limits.max_cells.saturating_mul(2),
+    }
+}
+
 fn multipart_error(e: axum::extract::multipart::MultipartError) -> ApiError {
     if e.status() == axum::http::StatusCode::PAYLOAD_TOO_LARGE {
         ApiError::too_large(format!("the request body is over the limit: {e}"))
@@ -353,37 +403,20 @@ pub async fn from_multipart(mut multipart: Multipart, limits: &Limits) -> ApiRes
     })?;
     let (ct, name, bytes) = mesh_part
         .ok_or_else(|| ApiError::invalid("invalid-mesh", "mesh", "the `mesh` part is missing"))?;
-    let raw = read_request(&spec_bytes, "spec")?;
-    if raw.mesh.is_some() {
-        return Err(ApiError::invalid(
-            "invalid-request",
-            "spec.mesh",
-            "with multipart, the mesh goes in the `mesh` part, not in `spec`",
-        ));
-    }
-    let surface = surface_of(raw.surface)?;
-    let params = params_of(raw.params, limits)?;
-    let uv_source: UvSourceSpec = match raw.uv_source {
-        Some(r) => serde_json::from_str(r.get()).map_err(|e| json_error(e, "uv_source"))?,
-        None => UvSourceSpec::default(),
-    };
+    let SpecPart {
+        surface_spec,
+        surface,
+        params,
+        uv_source,
+    } = spec_part(&spec_bytes, limits)?;
+    let surface = (surface_spec, surface);
     let format = sniff(ct.as_deref(), name.as_deref(), &bytes);
     let mesh = match format {
         MeshFormat::Json => json::decode(&bytes)
             .map_err(|e| ApiError::invalid("invalid-mesh", "mesh", format!("mesh: {e}")))?,
         MeshFormat::Glb | MeshFormat::Gltf => {
-            let source = match uv_source {
-                UvSourceSpec::Texcoord => UvSource::Texcoord,
-                UvSourceSpec::PositionXy => UvSource::PositionXy,
-                UvSourceSpec::Project => UvSource::Project {
-                    tolerance: PROJECT_TOLERANCE,
-                },
-            };
-            let glimits = GltfLimits {
-                max_vertices: limits.max_nodes.saturating_mul(8),
-                max_triangles: limits.max_cells.saturating_mul(2),
-            };
-            gltf::decode(&bytes, source, surface.1.as_ref(), &glimits).map_err(|e| {
+            let glimits = gltf_limits(limits);
+            gltf::decode(&bytes, uv_source, surface.1.as_ref(), &glimits).map_err(|e| {
                 ApiError::invalid(
                     "invalid-mesh",
                     "mesh",
