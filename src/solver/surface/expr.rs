@@ -34,7 +34,8 @@
 //! # Semantics
 //!
 //! * `a^b` and `pow(a, b)`: if the exponent is a constant integer (after constant
-//!   folding), `powi` is used, exact at negative bases (`(-2)^3 = -8`); another
+//!   folding), the result is exact at negative bases (`(-2)^3 = -8`): `powi`
+//!   up to [`MAX_POWI`] in magnitude, the real power of an integer beyond; another
 //!   constant exponent uses a real power (NaN for a negative base); a variable
 //!   exponent is `exp(b ln a)`, defined for `a > 0` only.
 //! * `atan2(a, b)` is the angle of the point (b, a), as in C: `atan2(y, x)`.
@@ -188,9 +189,16 @@ impl Op {
     }
 }
 
+/// The largest integer exponent (in magnitude) raised with `powi`. The
+/// hyper-dual `powi` forms its derivative coefficients n (n − 1) in `i32`,
+/// which overflows past 46 340 (a panic with overflow checks, wrong second
+/// derivatives without); a larger integer exponent goes to [`powf_exact`],
+/// which is exact at integers (and negative bases) too.
+pub const MAX_POWI: i32 = 1024;
+
 /// The instruction for `base ^ c` with a constant exponent `c`.
 fn const_power(c: f64) -> Op {
-    if c.fract() == 0.0 && c.abs() <= i32::MAX as f64 {
+    if c.fract() == 0.0 && c.abs() <= MAX_POWI as f64 {
         Op::PowI(c as i32)
     } else {
         Op::PowF(c)
@@ -1134,6 +1142,24 @@ mod tests {
         check_1d("u^1", x, x, 1.0, 0.0);
         check_1d("pow(u, 5)", x, x.powi(5), 5.0 * x.powi(4), 20.0 * x.powi(3));
         check_1d("-u^2", x, -x * x, -2.0 * x, -2.0);
+        // integer exponents past `MAX_POWI`: no i32 overflow in the derivative
+        // coefficients (fuzz/regressions/expression/powi-overflow), exact values
+        check_1d("u^46341", 1.0, 1.0, 46341.0, 46341.0 * 46340.0);
+        let n = 49284.0; // 222^2
+        check_2d(
+            "v^222^2^1",
+            0.5,
+            1.0,
+            [1.0, 0.0, n, 0.0, 0.0, n * (n - 1.0)],
+        );
+        check_1d("u^-50001", -1.0, -1.0, -50001.0, -50001.0 * 50002.0);
+        check_1d(
+            "u^2147483647",
+            1.0,
+            1.0,
+            2147483647.0,
+            2147483647.0 * 2147483646.0,
+        );
         // constant real exponents
         let x = 2.1_f64;
         check_1d("u^1.5", x, x.powf(1.5), 1.5 * x.sqrt(), 0.75 / x.sqrt());
