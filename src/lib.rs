@@ -8,6 +8,8 @@
 pub mod cli;
 pub mod config;
 pub mod formats;
+#[doc(hidden)]
+pub mod fuzz_entry;
 pub mod http;
 pub mod jobs;
 pub mod render;
