@@ -170,6 +170,258 @@ fn creates_fold(
             .any(|(c, &was)| !was && is_degenerate(next, c))
 }
 
+/// What one Picard iteration did.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Step {
+    /// The iterate moved on (the step perhaps damped).
+    Taken(IterationRecord),
+    /// Every damped step folded a cell: the iterate stays where it was.
+    FoldGuard,
+}
+
+/// The state of one adaptation between Picard iterations: what [`run`] sets
+/// up once (topology, boundary constraints, sparsity pattern, reduced
+/// systems) and the current iterate, advanced one iteration by
+/// [`Stepper::step`]. Public, but not part of the API, for the benchmarks,
+/// which time the phases of an iteration one by one
+/// ([`Stepper::assemble`], [`Stepper::solve_linear`]).
+#[doc(hidden)]
+pub struct Stepper<'a> {
+    mesh: &'a Mesh,
+    surface: &'a dyn Surface,
+    params: &'a Params,
+    topology: Topology,
+    constraints: Constraints,
+    seams: Seams,
+    asm: Assembly,
+    systems: Vec<ReducedSystem>,
+    eparams: ElementParams,
+    /// The quality of the input mesh.
+    pub initial: QualitySummary,
+    cur: Vec<[f64; 2]>,
+    next: Vec<[f64; 2]>,
+    trial: Vec<[f64; 2]>,
+    reference: Vec<[f64; 2]>,
+    xyz: Vec<[f64; 3]>,
+    degenerate: Vec<bool>,
+    /// Wall-clock seconds by phase so far.
+    pub phases: PhaseSeconds,
+    clock: Instant,
+}
+
+impl<'a> Stepper<'a> {
+    /// Sets an adaptation up on a validated mesh (see [`Mesh::validate`]),
+    /// inside the thread pool the caller chose; `par` is the linear algebra's
+    /// share of it.
+    pub fn new(
+        mesh: &'a Mesh,
+        surface: &'a dyn Surface,
+        params: &'a Params,
+        par: faer::Par,
+        solver: LinearSolver,
+    ) -> Result<Self, SolveError> {
+        let start = Instant::now();
+        let domain = surface.domain();
+        let topology = Topology::build(mesh)?;
+        let constraints = Constraints::new(
+            params.boundary,
+            mesh,
+            &topology,
+            &domain,
+            surface.periodic(),
+        );
+        let seams = Seams::from_twins(&constraints.twin, &mesh.uv);
+        let asm = Assembly::new(mesh, params.quadrature);
+        // see LinearSolver::Auto: multigrid is chosen for quadrilateral meshes only
+        let solver = match solver {
+            LinearSolver::Auto if mesh.cells.iter().any(|c| matches!(c, Cell::Tri(_))) => {
+                LinearSolver::Direct
+            }
+            s => s,
+        };
+        let systems = if constraints.same_for_both() {
+            vec![ReducedSystem::new(
+                &asm,
+                &constraints.fixed[0],
+                &constraints.twin[0],
+                vec![0, 1],
+                par,
+                solver,
+            )?]
+        } else {
+            vec![
+                ReducedSystem::new(
+                    &asm,
+                    &constraints.fixed[0],
+                    &constraints.twin[0],
+                    vec![0],
+                    par,
+                    solver,
+                )?,
+                ReducedSystem::new(
+                    &asm,
+                    &constraints.fixed[1],
+                    &constraints.twin[1],
+                    vec![1],
+                    par,
+                    solver,
+                )?,
+            ]
+        };
+        let eparams = ElementParams {
+            metric: params.metric,
+            c: params.c,
+            driving: params.lambda2 != 0.0,
+            quadrature: params.quadrature,
+        };
+        let cur = mesh.uv.clone();
+        let xyz = quality::positions(surface, &cur);
+        let (initial, _) = quality::evaluate(&mesh.cells, &cur, &xyz);
+        let degenerate = mesh
+            .cells
+            .par_iter()
+            .map(|c| is_degenerate(&cur, c))
+            .collect();
+        Ok(Stepper {
+            mesh,
+            surface,
+            params,
+            topology,
+            constraints,
+            seams,
+            asm,
+            systems,
+            eparams,
+            initial,
+            next: cur.clone(),
+            trial: cur.clone(),
+            reference: Vec::with_capacity(cur.len()),
+            cur,
+            xyz,
+            degenerate,
+            phases: PhaseSeconds {
+                setup: start.elapsed().as_secs_f64(),
+                ..PhaseSeconds::default()
+            },
+            clock: Instant::now(),
+        })
+    }
+
+    /// The current iterate.
+    pub fn nodes(&self) -> &[[f64; 2]] {
+        &self.cur
+    }
+
+    /// Adds the seconds since the last lap to one phase.
+    fn lap(&mut self, phase: fn(&mut PhaseSeconds) -> &mut f64) {
+        let now = Instant::now();
+        *phase(&mut self.phases) += (now - self.clock).as_secs_f64();
+        self.clock = now;
+    }
+
+    /// The first two phases of an iteration: the target metric's reference
+    /// positions and the assembly of K and f at the current iterate.
+    pub fn assemble(&mut self) -> Result<(), SolveError> {
+        self.clock = Instant::now();
+        reference_positions(
+            self.params.metric,
+            &self.cur,
+            &self.topology,
+            &self.seams,
+            &mut self.reference,
+        );
+        self.lap(|p| &mut p.target_metric);
+        self.asm.assemble(
+            &self.mesh.cells,
+            &self.cur,
+            &self.reference,
+            self.surface,
+            &self.eparams,
+        )?;
+        self.lap(|p| &mut p.assembly);
+        Ok(())
+    }
+
+    /// The linear phase: every reduced system solved with the K and f of the
+    /// last [`Stepper::assemble`], from the current iterate to the candidate
+    /// next one (the iterate itself does not change, so this may be repeated).
+    pub fn solve_linear(&mut self) -> Result<(), SolveError> {
+        self.next.copy_from_slice(&self.cur);
+        for sys in &mut self.systems {
+            let fixed = &self.constraints.fixed[sys.coords[0]];
+            sys.solve(
+                &self.asm,
+                fixed,
+                self.params.lambda2,
+                &self.cur,
+                &mut self.next,
+            )?;
+        }
+        self.lap(|p| &mut p.linear);
+        Ok(())
+    }
+
+    /// One whole Picard iteration, number `it`: [`Stepper::assemble`],
+    /// [`Stepper::solve_linear`], the fold guard and the quality of the new iterate.
+    pub fn step(&mut self, it: usize) -> Result<Step, SolveError> {
+        self.assemble()?;
+        self.solve_linear()?;
+        let (mesh, surface) = (self.mesh, self.surface);
+        if self
+            .next
+            .iter()
+            .any(|p| !p[0].is_finite() || !p[1].is_finite())
+        {
+            return Err(SolveError::NotFinite { iteration: it });
+        }
+        // fold safety: halve the step until no new fold appears
+        let mut step = 1.0;
+        if creates_fold(mesh, &self.degenerate, &self.next, surface) {
+            let mut ok = false;
+            for _ in 0..MAX_HALVINGS {
+                step *= 0.5;
+                self.trial
+                    .par_iter_mut()
+                    .zip(self.cur.par_iter().zip(&self.next))
+                    .for_each(|(t, (c, n))| {
+                        *t = [c[0] + step * (n[0] - c[0]), c[1] + step * (n[1] - c[1])];
+                    });
+                if !creates_fold(mesh, &self.degenerate, &self.trial, surface) {
+                    ok = true;
+                    break;
+                }
+            }
+            if !ok {
+                return Ok(Step::FoldGuard);
+            }
+            std::mem::swap(&mut self.next, &mut self.trial);
+        }
+        let displacement = self
+            .cur
+            .par_iter()
+            .zip(&self.next)
+            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
+            .reduce(|| 0.0, f64::max);
+        std::mem::swap(&mut self.cur, &mut self.next);
+        let cur = &self.cur;
+        self.degenerate
+            .par_iter_mut()
+            .zip(&mesh.cells)
+            .for_each(|(f, c)| *f = is_degenerate(cur, c));
+        self.lap(|p| &mut p.fold_guard);
+        quality::positions_into(surface, &self.cur, &mut self.xyz);
+        let (mean, nfolded) = quality::mean_deviation(&mesh.cells, &self.cur, &self.xyz);
+        self.lap(|p| &mut p.quality);
+        Ok(Step::Taken(IterationRecord {
+            iteration: it,
+            displacement,
+            mean_deviation_deg: mean,
+            folded_cells: nfolded,
+            step,
+        }))
+    }
+}
+
 /// Runs the Picard iteration on a validated mesh. Called by [`super::adapt`]
 /// inside the thread pool the caller chose.
 pub(super) fn run(
@@ -182,152 +434,36 @@ pub(super) fn run(
     progress: &mut dyn Progress,
 ) -> Result<Adapted, SolveError> {
     let start = Instant::now();
-    let domain = surface.domain();
-    let topology = Topology::build(mesh)?;
-    let constraints = Constraints::new(
-        params.boundary,
-        mesh,
-        &topology,
-        &domain,
-        surface.periodic(),
-    );
-    let seams = Seams::from_twins(&constraints.twin, &mesh.uv);
-    let mut asm = Assembly::new(mesh, params.quadrature);
-    // see LinearSolver::Auto: multigrid is chosen for quadrilateral meshes only
-    let solver = match solver {
-        LinearSolver::Auto if mesh.cells.iter().any(|c| matches!(c, Cell::Tri(_))) => {
-            LinearSolver::Direct
-        }
-        s => s,
-    };
-    let mut systems = if constraints.same_for_both() {
-        vec![ReducedSystem::new(
-            &asm,
-            &constraints.fixed[0],
-            &constraints.twin[0],
-            vec![0, 1],
-            par,
-            solver,
-        )?]
-    } else {
-        vec![
-            ReducedSystem::new(
-                &asm,
-                &constraints.fixed[0],
-                &constraints.twin[0],
-                vec![0],
-                par,
-                solver,
-            )?,
-            ReducedSystem::new(
-                &asm,
-                &constraints.fixed[1],
-                &constraints.twin[1],
-                vec![1],
-                par,
-                solver,
-            )?,
-        ]
-    };
-    let eparams = ElementParams {
-        metric: params.metric,
-        c: params.c,
-        driving: params.lambda2 != 0.0,
-        quadrature: params.quadrature,
-    };
-
-    let mut cur = mesh.uv.clone();
-    let mut xyz = quality::positions(surface, &cur);
-    let (initial, _) = quality::evaluate(&mesh.cells, &cur, &xyz);
-    let mut degenerate: Vec<bool> = mesh
-        .cells
-        .par_iter()
-        .map(|c| is_degenerate(&cur, c))
-        .collect();
+    let mut s = Stepper::new(mesh, surface, params, par, solver)?;
+    let initial = s.initial.clone();
     let mut best = (initial.folded_cells, initial.mean_deviation_deg, 0usize);
-    let mut best_uv = cur.clone();
-    let mut reference = Vec::with_capacity(cur.len());
-    let mut next = cur.clone();
-    let mut trial = cur.clone();
+    let mut best_uv = s.cur.clone();
     let mut history = Vec::new();
     let mut damped_steps = 0;
     let mut stop_reason = StopReason::MaxIterations;
     let mut iterations = 0;
-    let mut phases = PhaseSeconds {
-        setup: start.elapsed().as_secs_f64(),
-        ..PhaseSeconds::default()
-    };
-    let mut clock = Instant::now();
-    // Adds the seconds since the last lap to one phase.
-    let mut lap = |phase: &mut f64| {
-        let now = Instant::now();
-        *phase += (now - clock).as_secs_f64();
-        clock = now;
-    };
 
     for it in 1..=params.max_iterations {
-        reference_positions(params.metric, &cur, &topology, &seams, &mut reference);
-        lap(&mut phases.target_metric);
-        asm.assemble(&mesh.cells, &cur, &reference, surface, &eparams)?;
-        lap(&mut phases.assembly);
-        next.copy_from_slice(&cur);
-        for sys in &mut systems {
-            let fixed = &constraints.fixed[sys.coords[0]];
-            sys.solve(&asm, fixed, params.lambda2, &cur, &mut next)?;
-        }
-        lap(&mut phases.linear);
-        if next.iter().any(|p| !p[0].is_finite() || !p[1].is_finite()) {
-            return Err(SolveError::NotFinite { iteration: it });
-        }
-        // fold safety: halve the step until no new fold appears
-        let mut step = 1.0;
-        if creates_fold(mesh, &degenerate, &next, surface) {
-            let mut ok = false;
-            for _ in 0..MAX_HALVINGS {
-                step *= 0.5;
-                trial
-                    .par_iter_mut()
-                    .zip(cur.par_iter().zip(&next))
-                    .for_each(|(t, (c, n))| {
-                        *t = [c[0] + step * (n[0] - c[0]), c[1] + step * (n[1] - c[1])];
-                    });
-                if !creates_fold(mesh, &degenerate, &trial, surface) {
-                    ok = true;
-                    break;
-                }
-            }
-            if !ok {
+        let record = match s.step(it)? {
+            Step::Taken(record) => record,
+            Step::FoldGuard => {
                 stop_reason = StopReason::FoldGuard;
                 break;
             }
-            damped_steps += 1;
-            std::mem::swap(&mut next, &mut trial);
-        }
-        let displacement = cur
-            .par_iter()
-            .zip(&next)
-            .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
-            .reduce(|| 0.0, f64::max);
-        std::mem::swap(&mut cur, &mut next);
+        };
         iterations = it;
-        degenerate
-            .par_iter_mut()
-            .zip(&mesh.cells)
-            .for_each(|(f, c)| *f = is_degenerate(&cur, c));
-        lap(&mut phases.fold_guard);
-        quality::positions_into(surface, &cur, &mut xyz);
-        let (mean, nfolded) = quality::mean_deviation(&mesh.cells, &cur, &xyz);
-        lap(&mut phases.quality);
-        history.push(IterationRecord {
-            iteration: it,
-            displacement,
-            mean_deviation_deg: mean,
-            folded_cells: nfolded,
-            step,
-        });
+        if record.step < 1.0 {
+            damped_steps += 1;
+        }
+        history.push(record);
+        let (displacement, mean, nfolded) = (
+            record.displacement,
+            record.mean_deviation_deg,
+            record.folded_cells,
+        );
         if (nfolded, mean) < (best.0, best.1) {
             best = (nfolded, mean, it);
-            best_uv.copy_from_slice(&cur);
+            best_uv.copy_from_slice(&s.cur);
         }
         let info = IterationInfo {
             iteration: it,
@@ -359,7 +495,7 @@ pub(super) fn run(
 
     let (final_uv, returned) = match params.stop {
         super::StopRule::Best => (best_uv, best.2),
-        _ => (cur, iterations),
+        _ => (std::mem::take(&mut s.cur), iterations),
     };
     let final_xyz = quality::positions(surface, &final_uv);
     let (final_quality, cell_quality): (QualitySummary, _) =
@@ -379,16 +515,17 @@ pub(super) fn run(
         history,
         seconds: start.elapsed().as_secs_f64(),
         solver: SolverStats {
-            unknowns: [constraints.free_count(0), constraints.free_count(1)],
-            systems: systems.len(),
-            linear: systems
+            unknowns: [s.constraints.free_count(0), s.constraints.free_count(1)],
+            systems: s.systems.len(),
+            linear: s
+                .systems
                 .iter()
-                .fold(LinearStats::default(), |a, s| a.combined(s.stats)),
-            matrix_nnz: asm.nnz(),
-            factor_nnz: systems.iter().map(|s| s.factor_nnz()).sum(),
-            colours: asm.colour_count(),
+                .fold(LinearStats::default(), |a, sys| a.combined(sys.stats)),
+            matrix_nnz: s.asm.nnz(),
+            factor_nnz: s.systems.iter().map(|sys| sys.factor_nnz()).sum(),
+            colours: s.asm.colour_count(),
             threads: rayon::current_num_threads(),
-            phases,
+            phases: s.phases,
         },
     };
     Ok(Adapted {
