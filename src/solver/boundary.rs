@@ -259,14 +259,12 @@ struct Entries {
     slots: Vec<u32>,
 }
 
-/// Merges the rows of each unknown's nodes into reduced rows (all columns,
-/// or only those ≥ the row when `lower`).
+/// Merges the rows of each unknown's nodes into reduced rows (all columns).
 fn reduced_entries(
     asm: &Assembly,
     index: &[usize],
     node_start: &[usize],
     nodes: &[usize],
-    lower: bool,
 ) -> Entries {
     let count = node_start.len() - 1;
     let mut out = Entries {
@@ -281,7 +279,7 @@ fn reduced_entries(
         for &j in &nodes[node_start[jj]..node_start[jj + 1]] {
             for s in asm.row_start[j]..asm.row_start[j + 1] {
                 let ii = index[asm.col[s]];
-                if ii != usize::MAX && (!lower || ii >= jj) {
+                if ii != usize::MAX {
                     entries.push((ii, s));
                 }
             }
@@ -309,12 +307,15 @@ enum Method {
     /// Sparse Cholesky; the factor of an earlier K preconditions CG.
     Direct {
         chol: Box<Cholesky>,
+        /// Where each entry of the factorised lower triangle (by columns) is
+        /// in the full reduced matrix, and its values gathered from there.
+        lower: Vec<u32>,
+        lower_values: Vec<f64>,
         /// The factor is of the current K or recent enough to precondition it.
         usable_factor: bool,
     },
-    /// CG preconditioned by smoothed-aggregation multigrid on `matrix`.
+    /// CG preconditioned by smoothed-aggregation multigrid.
     Multigrid {
-        matrix: Csr,
         hierarchy: Option<Box<Hierarchy>>,
         /// What to do to the hierarchy before the next solve.
         pending: Upkeep,
@@ -368,14 +369,13 @@ pub struct ReducedSystem {
     /// unknown k are `nodes[node_start[k]..node_start[k + 1]]`.
     node_start: Vec<usize>,
     nodes: Vec<usize>,
-    /// Reduced index of each node (usize::MAX for fixed nodes).
-    index: Vec<usize>,
     /// Full-K slots summed into each stored entry (see [`Entries`]); no
     /// starts when every entry has exactly one slot.
     slot_start: Vec<u32>,
     slots: Vec<u32>,
-    /// Lower-pattern values (direct path; the multigrid matrix holds its own).
-    values: Vec<f64>,
+    /// K restricted to the free nodes (all of it: CG multiplies by it on
+    /// both paths), refilled in place from the assembly each solve.
+    matrix: Csr,
     method: Method,
     rhs: Vec<f64>,
     /// Counters for the report.
@@ -436,57 +436,64 @@ impl ReducedSystem {
                 fill[k] += 1;
             }
         }
-        let multigrid = solver.multigrid(count);
-        // direct: column J of the lower pattern; multigrid: row J of all of K_ff
-        let mut e = reduced_entries(asm, &index, &node_start, &nodes, !multigrid);
+        let mut e = reduced_entries(asm, &index, &node_start, &nodes);
         let entries = e.slot_start.len() - 1;
         if e.slots.len() == entries {
             // one slot per entry (no seam pair): the table of starts is the identity
             e.slot_start = vec![];
         }
-        let (method, values) = if multigrid {
-            let matrix = Csr {
-                rows: count,
-                cols: count,
-                ptr: e.ptr,
-                idx: e.idx.iter().map(|&j| j as u32).collect(),
-                val: vec![0.0; entries],
-            };
-            (
-                Method::Multigrid {
-                    matrix,
-                    hierarchy: None,
-                    pending: Upkeep::Rebuild,
-                    last: Upkeep::Rebuild,
-                    baseline: 0,
-                    safe: false,
-                },
-                vec![],
-            )
+        let matrix = Csr {
+            rows: count,
+            cols: count,
+            ptr: e.ptr,
+            idx: e.idx.iter().map(|&j| j as u32).collect(),
+            val: vec![0.0; entries],
+        };
+        let method = if solver.multigrid(count) {
+            Method::Multigrid {
+                hierarchy: None,
+                pending: Upkeep::Rebuild,
+                last: Upkeep::Rebuild,
+                baseline: 0,
+                safe: false,
+            }
         } else {
+            // K is symmetric: column jj of its lower triangle is row jj's
+            // entries at columns ≥ jj, already sorted
+            let mut col_ptr = vec![0];
+            let mut row_idx = vec![];
+            let mut lower = vec![];
+            for jj in 0..count {
+                for p in matrix.ptr[jj]..matrix.ptr[jj + 1] {
+                    let ii = matrix.idx[p] as usize;
+                    if ii >= jj {
+                        row_idx.push(ii);
+                        lower.push(p as u32);
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
             let chol = Cholesky::analyse(
                 LowerPattern {
                     n: count,
-                    col_ptr: e.ptr,
-                    row_idx: e.idx,
+                    col_ptr,
+                    row_idx,
                 },
                 par,
             )?;
-            (
-                Method::Direct {
-                    chol: Box::new(chol),
-                    usable_factor: false,
-                },
-                vec![0.0; entries],
-            )
+            Method::Direct {
+                chol: Box::new(chol),
+                lower_values: vec![0.0; lower.len()],
+                lower,
+                usable_factor: false,
+            }
         };
         Ok(Self {
-            values,
+            matrix,
             rhs: vec![0.0; count * coords.len()],
             coords,
             node_start,
             nodes,
-            index,
             slot_start: e.slot_start,
             slots: e.slots,
             method,
@@ -518,27 +525,22 @@ impl ReducedSystem {
     }
 
     /// y = K_ff x for the columns of x (reduced numbering, column-major).
-    fn multiply(&self, asm: &Assembly, x: &[f64], y: &mut [f64], columns: usize) {
-        multiply_with(
-            &self.node_start,
-            &self.nodes,
-            &self.index,
-            asm,
-            x,
-            y,
-            columns,
-        );
+    fn multiply(&self, x: &[f64], y: &mut [f64]) {
+        let m = self.unknowns();
+        for (xk, yk) in x.chunks_exact(m).zip(y.chunks_exact_mut(m)) {
+            self.matrix.spmv(xk, yk);
+        }
     }
 
     /// Preconditioned CG with the (possibly stale) Cholesky factor on every
     /// column of `self.rhs`, from `x` (in/out). Returns the iterations used,
     /// or None when a column did not converge.
-    fn direct_pcg(&mut self, asm: &Assembly, x: &mut [f64]) -> Option<usize> {
+    fn direct_pcg(&mut self, x: &mut [f64]) -> Option<usize> {
         let m = self.unknowns();
         let k = self.coords.len();
         let b = std::mem::take(&mut self.rhs);
         let mut r = vec![0.0; m * k];
-        self.multiply(asm, x, &mut r, k);
+        self.multiply(x, &mut r);
         r.par_iter_mut().zip(&b).for_each(|(ri, bi)| *ri = bi - *ri);
         let target: Vec<f64> = (0..k)
             .map(|c| CG_RTOL * dot(&b[c * m..(c + 1) * m], &b[c * m..(c + 1) * m]).sqrt())
@@ -568,15 +570,9 @@ impl ReducedSystem {
                 break;
             }
             used += 1;
-            multiply_with(
-                &self.node_start,
-                &self.nodes,
-                &self.index,
-                asm,
-                &p,
-                &mut q,
-                k,
-            );
+            for (pk, qk) in p.chunks_exact(m).zip(q.chunks_exact_mut(m)) {
+                self.matrix.spmv(pk, qk);
+            }
             for c in 0..k {
                 if done[c] {
                     continue;
@@ -648,19 +644,12 @@ impl ReducedSystem {
                 .map(|&s| asm.value(s as usize))
                 .sum()
         };
-        match &mut self.method {
-            Method::Direct { .. } => self
-                .values
-                .par_iter_mut()
-                .enumerate()
-                .for_each(|(e, v)| *v = refill(e)),
-            Method::Multigrid { matrix, .. } => matrix
-                .val
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(4096)
-                .for_each(|(e, v)| *v = refill(e)),
-        }
+        self.matrix
+            .val
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .for_each(|(e, v)| *v = refill(e));
         let (node_start, nodes) = (&self.node_start, &self.nodes);
         for (k, &c) in self.coords.iter().enumerate() {
             let rhs = &mut self.rhs[k * m..(k + 1) * m];
@@ -688,7 +677,7 @@ impl ReducedSystem {
         if self.is_multigrid() {
             self.solve_multigrid(&mut x)?;
         } else {
-            self.solve_direct(asm, &mut x)?;
+            self.solve_direct(&mut x)?;
         }
         for (k, &c) in self.coords.iter().enumerate() {
             for (ii, r) in x[k * m..(k + 1) * m].iter().enumerate() {
@@ -701,11 +690,11 @@ impl ReducedSystem {
     }
 
     /// The direct path: CG on a stale factor, else refactorise and solve.
-    fn solve_direct(&mut self, asm: &Assembly, x: &mut [f64]) -> Result<(), LinearError> {
+    fn solve_direct(&mut self, x: &mut [f64]) -> Result<(), LinearError> {
         let Method::Direct { usable_factor, .. } = &self.method else {
             unreachable!("solve_direct on a multigrid system")
         };
-        if *usable_factor && let Some(used) = self.direct_pcg(asm, x) {
+        if *usable_factor && let Some(used) = self.direct_pcg(x) {
             self.stats.cg_solves += 1;
             self.stats.cg_iterations += used;
             if used > REFACTOR_AFTER
@@ -718,12 +707,20 @@ impl ReducedSystem {
         let columns = self.coords.len();
         let Method::Direct {
             chol,
+            lower,
+            lower_values,
             usable_factor,
         } = &mut self.method
         else {
             unreachable!()
         };
-        chol.factorize(&self.values)?;
+        let full = &self.matrix.val;
+        lower_values
+            .par_iter_mut()
+            .zip(lower.par_iter())
+            .with_min_len(4096)
+            .for_each(|(v, &p)| *v = full[p as usize]);
+        chol.factorize(lower_values)?;
         self.stats.factorisations += 1;
         *usable_factor = true;
         x.copy_from_slice(&self.rhs);
@@ -734,8 +731,8 @@ impl ReducedSystem {
     /// The multigrid path (see the type's doc for the upkeep rule).
     fn solve_multigrid(&mut self, x: &mut [f64]) -> Result<(), LinearError> {
         let m = self.unknowns();
+        let matrix = &self.matrix;
         let Method::Multigrid {
-            matrix,
             hierarchy,
             pending,
             last,
@@ -837,36 +834,5 @@ impl ReducedSystem {
                 }
             }
         }
-    }
-}
-
-/// y = K_ff x through the full K (direct path; no reduced copy of K is kept).
-fn multiply_with(
-    node_start: &[usize],
-    nodes: &[usize],
-    index: &[usize],
-    asm: &Assembly,
-    x: &[f64],
-    y: &mut [f64],
-    columns: usize,
-) {
-    let m = node_start.len() - 1;
-    for k in 0..columns {
-        let xk = &x[k * m..(k + 1) * m];
-        y[k * m..(k + 1) * m]
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(ii, yi)| {
-                let mut acc = 0.0;
-                for &i in &nodes[node_start[ii]..node_start[ii + 1]] {
-                    for s in asm.row_start[i]..asm.row_start[i + 1] {
-                        let j = index[asm.col[s]];
-                        if j != usize::MAX {
-                            acc += asm.value(s) * xk[j];
-                        }
-                    }
-                }
-                *yi = acc;
-            });
     }
 }

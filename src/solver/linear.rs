@@ -30,7 +30,7 @@ use faer::linalg::cholesky::llt::factor::{
     LltError as DenseLltError, LltParams, LltRegularization,
 };
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
     factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
@@ -76,6 +76,14 @@ impl LowerPattern {
 
 /// A sparse Cholesky factorisation whose symbolic part is computed once and
 /// whose numeric part is recomputed in place for new values of the same pattern.
+///
+/// faer factorises; the triangular solves of a simplicial factor (what faer
+/// chooses on the small 2-D systems this path serves) are our own
+/// [`SimplicialSolve`]: the reduced systems are solved one or two
+/// right-hand sides at a time, several times a Picard iteration (CG on a
+/// stale factor), and faer's general solve (any conjugation, any number of
+/// columns, the permutation applied through a dense workspace) measured
+/// about 9.6 instructions per factor entry and solve there.
 pub struct Cholesky {
     pattern: LowerPattern,
     symbolic: SymbolicCholesky<usize>,
@@ -83,6 +91,140 @@ pub struct Cholesky {
     scratch: MemBuffer,
     par: Par,
     factored: bool,
+    simplicial: Option<SimplicialSolve>,
+}
+
+/// A simplicial factor L laid out for the solves L Lᵀ (P x) = P b with
+/// 32-bit indices, both substitutions in gather form (a dot product per
+/// unknown, no scattered stores): the forward one by rows of L, the backward
+/// one by columns of L (rows of Lᵀ). The off-diagonal values by rows and the
+/// reciprocal diagonal are refreshed after each numeric factorisation.
+struct SimplicialSolve {
+    /// Columns of L without the diagonal: `col_ptr`, `col_row`; `col_src`
+    /// is each entry's position in faer's values.
+    col_ptr: Vec<u32>,
+    col_row: Vec<u32>,
+    col_src: Vec<u32>,
+    col_val: Vec<f64>,
+    /// Rows of L without the diagonal, and each entry's position in faer's values.
+    row_ptr: Vec<u32>,
+    row_col: Vec<u32>,
+    row_src: Vec<u32>,
+    row_val: Vec<f64>,
+    /// Position of each diagonal entry in faer's values, and 1 / L_jj.
+    diag_src: Vec<u32>,
+    diag_inv: Vec<f64>,
+    /// `fwd[i]`: the original index of permuted unknown i.
+    fwd: Vec<u32>,
+    work: Vec<f64>,
+}
+
+impl SimplicialSolve {
+    /// The layout of `symbolic` when it is simplicial, with the diagonal
+    /// first in each column and every index fitting in 32 bits.
+    fn new(symbolic: &SymbolicCholesky<usize>) -> Option<Self> {
+        let SymbolicCholeskyRaw::Simplicial(s) = symbolic.raw() else {
+            return None;
+        };
+        let n = s.nrows();
+        let (ptr, idx) = (s.col_ptr(), s.row_idx());
+        if ptr.len() != n + 1 || ptr[n] != idx.len() || u32::try_from(idx.len()).is_err() {
+            return None;
+        }
+        let well_formed = (0..n).all(|j| {
+            let (a, b) = (ptr[j], ptr[j + 1]);
+            a < b && idx[a] == j && idx[a + 1..b].iter().all(|&i| i > j && i < n)
+        });
+        if !well_formed {
+            return None;
+        }
+        let off = idx.len() - n;
+        let mut solve = Self {
+            col_ptr: Vec::with_capacity(n + 1),
+            col_row: Vec::with_capacity(off),
+            col_src: Vec::with_capacity(off),
+            col_val: vec![0.0; off],
+            row_ptr: vec![0; n + 1],
+            row_col: vec![0; off],
+            row_src: vec![0; off],
+            row_val: vec![0.0; off],
+            diag_src: (0..n).map(|j| ptr[j] as u32).collect(),
+            diag_inv: vec![0.0; n],
+            fwd: match symbolic.perm() {
+                Some(p) => p.arrays().0.iter().map(|&i| i as u32).collect(),
+                None => (0..n as u32).collect(),
+            },
+            work: vec![0.0; n],
+        };
+        solve.col_ptr.push(0);
+        for j in 0..n {
+            for (p, &i) in idx.iter().enumerate().take(ptr[j + 1]).skip(ptr[j] + 1) {
+                solve.col_row.push(i as u32);
+                solve.col_src.push(p as u32);
+                solve.row_ptr[i + 1] += 1;
+            }
+            solve.col_ptr.push(solve.col_row.len() as u32);
+        }
+        for i in 0..n {
+            solve.row_ptr[i + 1] += solve.row_ptr[i];
+        }
+        let mut fill: Vec<u32> = solve.row_ptr[..n].to_vec();
+        for j in 0..n {
+            for p in ptr[j] + 1..ptr[j + 1] {
+                let f = &mut fill[idx[p]];
+                solve.row_col[*f as usize] = j as u32;
+                solve.row_src[*f as usize] = p as u32;
+                *f += 1;
+            }
+        }
+        Some(solve)
+    }
+
+    /// Takes faer's values of a new factor.
+    fn refresh(&mut self, l: &[f64]) {
+        for (v, &p) in self.col_val.iter_mut().zip(&self.col_src) {
+            *v = l[p as usize];
+        }
+        for (v, &p) in self.row_val.iter_mut().zip(&self.row_src) {
+            *v = l[p as usize];
+        }
+        for (d, &p) in self.diag_inv.iter_mut().zip(&self.diag_src) {
+            *d = 1.0 / l[p as usize];
+        }
+    }
+
+    /// x ← (L Lᵀ)⁻¹ x for one column (original numbering).
+    fn solve(&mut self, x: &mut [f64]) {
+        let n = self.work.len();
+        assert_eq!(x.len(), n);
+        let work = &mut self.work;
+        for (w, &i) in work.iter_mut().zip(&self.fwd) {
+            *w = x[i as usize];
+        }
+        // L y = P b, row by row
+        for i in 0..n {
+            let (a, b) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
+            let mut s = work[i];
+            for (&j, &lij) in self.row_col[a..b].iter().zip(&self.row_val[a..b]) {
+                // SAFETY: `new` checked every index of L against n (= work.len())
+                s -= lij * unsafe { *work.get_unchecked(j as usize) };
+            }
+            work[i] = s * self.diag_inv[i];
+        }
+        // Lᵀ z = y, column of L by column, from the last
+        for j in (0..n).rev() {
+            let (a, b) = (self.col_ptr[j] as usize, self.col_ptr[j + 1] as usize);
+            let mut s = work[j];
+            for (&i, &lij) in self.col_row[a..b].iter().zip(&self.col_val[a..b]) {
+                // SAFETY: as above
+                s -= lij * unsafe { *work.get_unchecked(i as usize) };
+            }
+            work[j] = s * self.diag_inv[j];
+        }
+        for (w, &i) in work.iter().zip(&self.fwd) {
+            x[i as usize] = *w;
+        }
+    }
 }
 
 impl std::fmt::Debug for Cholesky {
@@ -110,6 +252,7 @@ impl Cholesky {
             symbolic.factorize_numeric_llt_scratch::<f64>(par, Spec::<LltParams, f64>::default());
         let solve_req = symbolic.solve_in_place_scratch::<f64>(2, par);
         let scratch = MemBuffer::new(factor_req.or(solve_req));
+        let simplicial = SimplicialSolve::new(&symbolic);
         Ok(Self {
             pattern,
             symbolic,
@@ -117,6 +260,7 @@ impl Cholesky {
             scratch,
             par,
             factored: false,
+            simplicial,
         })
     }
 
@@ -149,6 +293,9 @@ impl Cholesky {
                     LinearError::NotPositiveDefinite { pivot: index }
                 }
             })?;
+        if let Some(simplicial) = &mut self.simplicial {
+            simplicial.refresh(&self.l_values);
+        }
         self.factored = true;
         Ok(())
     }
@@ -158,6 +305,12 @@ impl Cholesky {
         assert!(self.factored, "solve before a successful factorisation");
         let n = self.pattern.n;
         assert_eq!(rhs.len(), n * columns);
+        if let Some(simplicial) = &mut self.simplicial {
+            for x in rhs.chunks_exact_mut(n.max(1)) {
+                simplicial.solve(x);
+            }
+            return;
+        }
         let mat = MatMut::from_column_major_slice_mut(rhs, n, columns);
         LltRef::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(
             Conj::No,
@@ -232,5 +385,72 @@ mod tests {
             matches!(err, LinearError::NotPositiveDefinite { .. }),
             "{err:?}"
         );
+    }
+
+    /// The 9-point stencil of a `k × k` grid with varying weights, diagonally
+    /// dominant (so SPD), lower triangle by columns: a 2-D system like the
+    /// grid equations, with a fill-reducing permutation that is not the
+    /// identity.
+    fn grid_system(k: usize) -> (LowerPattern, Vec<f64>) {
+        let n = k * k;
+        let (mut col_ptr, mut row_idx, mut vals) = (vec![0], vec![], vec![]);
+        for j in 0..n {
+            let (x, y) = (j % k, j / k);
+            let mut entries = vec![];
+            // the neighbours after j: right, up-left, up, up-right
+            for (dx, dy) in [(1, 0), (-1, 1), (0, 1), (1, 1)] {
+                let (xx, yy) = (x as isize + dx, y + dy);
+                if (0..k as isize).contains(&xx) && yy < k {
+                    let i = yy * k + xx as usize;
+                    entries.push((i, -1.0 - 0.3 * ((i * 7 + j * 3) % 5) as f64 / 5.0));
+                }
+            }
+            entries.sort_by_key(|e| e.0);
+            row_idx.push(j);
+            vals.push(9.0 + (j % 3) as f64);
+            for (i, v) in entries {
+                row_idx.push(i);
+                vals.push(v);
+            }
+            col_ptr.push(row_idx.len());
+        }
+        (
+            LowerPattern {
+                n,
+                col_ptr,
+                row_idx,
+            },
+            vals,
+        )
+    }
+
+    /// Our simplicial solves agree with faer's general solve on the same
+    /// factor, for one and for two right-hand sides.
+    #[test]
+    fn simplicial_solve_agrees_with_faer() {
+        let (pattern, vals) = grid_system(30);
+        let n = pattern.n;
+        let mut ours = Cholesky::analyse(pattern.clone(), Par::Seq).unwrap();
+        assert!(ours.simplicial.is_some(), "a 2-D grid factor is simplicial");
+        let perm = ours.symbolic.perm().expect("AMD permutes");
+        assert!(perm.arrays().0.iter().enumerate().any(|(i, &p)| p != i));
+        let mut faers = Cholesky::analyse(pattern, Par::Seq).unwrap();
+        faers.simplicial = None;
+        ours.factorize(&vals).unwrap();
+        faers.factorize(&vals).unwrap();
+        for columns in [1, 2] {
+            let b: Vec<f64> = (0..n * columns)
+                .map(|i| ((i * 37) % 101) as f64 / 50.0 - 1.0)
+                .collect();
+            let (mut x, mut y) = (b.clone(), b.clone());
+            ours.solve_in_place(&mut x, columns);
+            faers.solve_in_place(&mut y, columns);
+            let err = x
+                .iter()
+                .zip(&y)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-13, "{columns} columns: max difference {err:e}");
+        }
     }
 }
