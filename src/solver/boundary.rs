@@ -162,7 +162,13 @@ pub const MAX_CG_ITERATIONS: usize = 40;
 /// next one, so the preconditioner stays close to K.
 pub const REFACTOR_AFTER: usize = 5;
 /// Relative residual ‖r‖ ≤ CG_RTOL ‖b‖ ends the CG iteration (direct path).
-pub const CG_RTOL: f64 = 1e-13;
+///
+/// As for [`MG_RTOL`], CG works on the Picard update alone (warm start from
+/// the current nodes). Measured against 1e-13 on the corkscrew, 101 × 51,
+/// λ² = 0.002, 400 iterations: 4.2 instead of 4.6 CG iterations a solve and
+/// 10 instead of 37 refactorisations (linear phase 1.10 s against 1.36 s),
+/// and the final mean deviation differs by 7e-7 degrees.
+pub const CG_RTOL: f64 = 1e-10;
 
 /// Reduced systems with more unknowns than this are solved by CG with the
 /// multigrid preconditioner of [`super::amg`], smaller ones by sparse
@@ -193,7 +199,7 @@ pub enum LinearSolver {
     /// 31–41 ms, 245² 94–104 / 67–74 ms, 317² 180–202 / 122–137 ms, and at
     /// 1001² 5.2 s (the factor has 148 M entries) / about 0.7 s. The two
     /// meet near 3 × 10⁴ unknowns;
-    /// below, the exact factor (and its 1e-13 residual) costs nothing extra.
+    /// below, the exact factor costs nothing extra.
     ///
     /// Meshes with triangles stay on Cholesky at every size for now: on
     /// random Delaunay meshes (corkscrew) the Jacobi smoother with the

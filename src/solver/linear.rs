@@ -23,7 +23,7 @@
 //! quadrilateral meshes use multigrid CG, below it (and on meshes with
 //! triangles, see [`super::boundary::LinearSolver::Auto`]) this
 //! factorisation, reused as a CG preconditioner over Picard iterations,
-//! which is exact to 1e-13 and as fast there.
+//! which brings CG to the tolerance in a few iterations and is as fast there.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{
