@@ -100,19 +100,16 @@ pub struct Cholesky {
 /// one by columns of L (rows of Lᵀ). The off-diagonal values by rows and the
 /// reciprocal diagonal are refreshed after each numeric factorisation.
 struct SimplicialSolve {
-    /// Columns of L without the diagonal: `col_ptr`, `col_row`; `col_src`
-    /// is each entry's position in faer's values.
+    /// Columns of L as faer stores them (diagonal first): starts and rows;
+    /// the values are faer's own.
     col_ptr: Vec<u32>,
     col_row: Vec<u32>,
-    col_src: Vec<u32>,
-    col_val: Vec<f64>,
     /// Rows of L without the diagonal, and each entry's position in faer's values.
     row_ptr: Vec<u32>,
     row_col: Vec<u32>,
     row_src: Vec<u32>,
     row_val: Vec<f64>,
-    /// Position of each diagonal entry in faer's values, and 1 / L_jj.
-    diag_src: Vec<u32>,
+    /// 1 / L_jj (L_jj is first in column j).
     diag_inv: Vec<f64>,
     /// `fwd[i]`: the original index of permuted unknown i.
     fwd: Vec<u32>,
@@ -140,15 +137,12 @@ impl SimplicialSolve {
         }
         let off = idx.len() - n;
         let mut solve = Self {
-            col_ptr: Vec::with_capacity(n + 1),
-            col_row: Vec::with_capacity(off),
-            col_src: Vec::with_capacity(off),
-            col_val: vec![0.0; off],
+            col_ptr: ptr.iter().map(|&p| p as u32).collect(),
+            col_row: idx.iter().map(|&i| i as u32).collect(),
             row_ptr: vec![0; n + 1],
             row_col: vec![0; off],
             row_src: vec![0; off],
             row_val: vec![0.0; off],
-            diag_src: (0..n).map(|j| ptr[j] as u32).collect(),
             diag_inv: vec![0.0; n],
             fwd: match symbolic.perm() {
                 Some(p) => p.arrays().0.iter().map(|&i| i as u32).collect(),
@@ -156,14 +150,10 @@ impl SimplicialSolve {
             },
             work: vec![0.0; n],
         };
-        solve.col_ptr.push(0);
         for j in 0..n {
-            for (p, &i) in idx.iter().enumerate().take(ptr[j + 1]).skip(ptr[j] + 1) {
-                solve.col_row.push(i as u32);
-                solve.col_src.push(p as u32);
+            for &i in &idx[ptr[j] + 1..ptr[j + 1]] {
                 solve.row_ptr[i + 1] += 1;
             }
-            solve.col_ptr.push(solve.col_row.len() as u32);
         }
         for i in 0..n {
             solve.row_ptr[i + 1] += solve.row_ptr[i];
@@ -182,19 +172,17 @@ impl SimplicialSolve {
 
     /// Takes faer's values of a new factor.
     fn refresh(&mut self, l: &[f64]) {
-        for (v, &p) in self.col_val.iter_mut().zip(&self.col_src) {
-            *v = l[p as usize];
-        }
         for (v, &p) in self.row_val.iter_mut().zip(&self.row_src) {
             *v = l[p as usize];
         }
-        for (d, &p) in self.diag_inv.iter_mut().zip(&self.diag_src) {
+        for (d, &p) in self.diag_inv.iter_mut().zip(&self.col_ptr) {
             *d = 1.0 / l[p as usize];
         }
     }
 
-    /// x ← (L Lᵀ)⁻¹ x for one column (original numbering).
-    fn solve(&mut self, x: &mut [f64]) {
+    /// x ← (L Lᵀ)⁻¹ x for one column (original numbering); `l` holds
+    /// faer's values of the factor last given to [`Self::refresh`].
+    fn solve(&mut self, l: &[f64], x: &mut [f64]) {
         let n = self.work.len();
         assert_eq!(x.len(), n);
         let work = &mut self.work;
@@ -204,27 +192,45 @@ impl SimplicialSolve {
         // L y = P b, row by row
         for i in 0..n {
             let (a, b) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
-            let mut s = work[i];
-            for (&j, &lij) in self.row_col[a..b].iter().zip(&self.row_val[a..b]) {
-                // SAFETY: `new` checked every index of L against n (= work.len())
-                s -= lij * unsafe { *work.get_unchecked(j as usize) };
-            }
+            let s = work[i] - sparse_dot(&self.row_col[a..b], &self.row_val[a..b], work);
             work[i] = s * self.diag_inv[i];
         }
         // Lᵀ z = y, column of L by column, from the last
         for j in (0..n).rev() {
-            let (a, b) = (self.col_ptr[j] as usize, self.col_ptr[j + 1] as usize);
-            let mut s = work[j];
-            for (&i, &lij) in self.col_row[a..b].iter().zip(&self.col_val[a..b]) {
-                // SAFETY: as above
-                s -= lij * unsafe { *work.get_unchecked(i as usize) };
-            }
+            let (a, b) = (self.col_ptr[j] as usize + 1, self.col_ptr[j + 1] as usize);
+            let s = work[j] - sparse_dot(&self.col_row[a..b], &l[a..b], work);
             work[j] = s * self.diag_inv[j];
         }
         for (w, &i) in work.iter().zip(&self.fwd) {
             x[i as usize] = *w;
         }
     }
+}
+
+/// Σ_k val[k] · x[idx[k]] with four partial sums, so that the additions of
+/// a row do not wait on each other (a single running sum makes the
+/// substitutions latency-bound: one floating-point add a step).
+///
+/// Every index must be below `x.len()` (checked by [`SimplicialSolve::new`]
+/// for the factor's indices; asserted here in debug builds).
+#[inline]
+fn sparse_dot(idx: &[u32], val: &[f64], x: &[f64]) -> f64 {
+    debug_assert!(idx.iter().all(|&i| (i as usize) < x.len()));
+    // SAFETY: the indices are below x.len() (see above)
+    let at = |i: u32| unsafe { *x.get_unchecked(i as usize) };
+    let mut acc = [0.0; 4];
+    let (idx4, idx_rest) = idx.split_at(idx.len() / 4 * 4);
+    let (val4, val_rest) = val.split_at(idx4.len());
+    for (i, v) in idx4.chunks_exact(4).zip(val4.chunks_exact(4)) {
+        acc[0] += v[0] * at(i[0]);
+        acc[1] += v[1] * at(i[1]);
+        acc[2] += v[2] * at(i[2]);
+        acc[3] += v[3] * at(i[3]);
+    }
+    for (&i, &v) in idx_rest.iter().zip(val_rest) {
+        acc[0] += v * at(i);
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
 
 impl std::fmt::Debug for Cholesky {
@@ -307,7 +313,7 @@ impl Cholesky {
         assert_eq!(rhs.len(), n * columns);
         if let Some(simplicial) = &mut self.simplicial {
             for x in rhs.chunks_exact_mut(n.max(1)) {
-                simplicial.solve(x);
+                simplicial.solve(&self.l_values, x);
             }
             return;
         }
