@@ -158,9 +158,6 @@ impl Constraints {
 /// Conjugate-gradient iterations allowed with a stale factor before the
 /// system is refactorised and solved directly.
 pub const MAX_CG_ITERATIONS: usize = 40;
-/// A solve that needed more CG iterations than this refactorises before the
-/// next one, so the preconditioner stays close to K.
-pub const REFACTOR_AFTER: usize = 5;
 /// Relative residual ‖r‖ ≤ CG_RTOL ‖b‖ ends the CG iteration (direct path).
 ///
 /// As for [`MG_RTOL`], CG works on the Picard update alone (warm start from
@@ -223,6 +220,24 @@ impl LinearSolver {
             LinearSolver::Multigrid => true,
         }
     }
+}
+
+/// Whether the direct path refactorises before the next solve, given the CG
+/// iterations `used` by the solve just done on the stale factor and the cost
+/// of the current cycle (the factorisation and every solve since, in CG
+/// iterations; `solves` of them).
+///
+/// Each cycle pays one factorisation, then solves whose CG counts grow as K
+/// drifts from the factored one. The average cost per solve of a cycle falls
+/// while a solve costs less than the average so far and rises after, so the
+/// cycle ends (the next solve refactorises) when the last solve cost more
+/// than the cycle's average before it: the optimal rule for a renewal cycle
+/// with rising costs. With a cheap factorisation (small meshes: about 5
+/// iterations) a factor is kept while CG stays near its count; with an
+/// expensive one (10⁶ triangles: over a hundred) CG may take many more
+/// iterations before refactorising pays.
+fn refactorise_next(used: usize, cycle_cost: f64, solves: usize) -> bool {
+    solves > 0 && used as f64 > cycle_cost / solves as f64
 }
 
 /// What the linear solves did over a run.
@@ -319,6 +334,12 @@ enum Method {
         lower_values: Vec<f64>,
         /// The factor is of the current K or recent enough to precondition it.
         usable_factor: bool,
+        /// What a factorisation costs in CG iterations on this system (see
+        /// [`refactorise_next`]), and the cost of the solves since the last
+        /// factorisation in the same unit, with their count.
+        refactor_cost: f64,
+        cycle_cost: f64,
+        cycle_solves: usize,
     },
     /// CG preconditioned by smoothed-aggregation multigrid.
     Multigrid {
@@ -353,8 +374,8 @@ enum Upkeep {
 /// the next, so the Cholesky factor of an earlier K is an excellent
 /// preconditioner for the current one: each solve runs conjugate gradients on
 /// the current K, warm-started from the current nodes and preconditioned by
-/// the last factor, and refactorises only when CG needs many iterations (more
-/// than [`REFACTOR_AFTER`]) or fails to converge in [`MAX_CG_ITERATIONS`]
+/// the last factor, and refactorises only when CG needs many iterations (see
+/// [`refactorise_next`]) or fails to converge in [`MAX_CG_ITERATIONS`]
 /// (then it solves directly). The first solve is always a direct one. The
 /// residual is driven to [`CG_RTOL`] relative to the right-hand side.
 ///
@@ -487,11 +508,18 @@ impl ReducedSystem {
                 },
                 par,
             )?;
+            // one CG iteration: a solve with L Lᵀ and a multiply by K_ff
+            let solve = 2.0 * chol.factor_nnz() as f64;
+            let refactor_cost =
+                chol.factorisation_in_solves() * solve / (solve + matrix.nnz() as f64);
             Method::Direct {
                 chol: Box::new(chol),
                 lower_values: vec![0.0; lower.len()],
                 lower,
                 usable_factor: false,
+                refactor_cost,
+                cycle_cost: 0.0,
+                cycle_solves: 0,
             }
         };
         Ok(Self {
@@ -703,10 +731,18 @@ impl ReducedSystem {
         if *usable_factor && let Some(used) = self.direct_pcg(x) {
             self.stats.cg_solves += 1;
             self.stats.cg_iterations += used;
-            if used > REFACTOR_AFTER
-                && let Method::Direct { usable_factor, .. } = &mut self.method
+            if let Method::Direct {
+                usable_factor,
+                cycle_cost,
+                cycle_solves,
+                ..
+            } = &mut self.method
             {
-                *usable_factor = false;
+                if refactorise_next(used, *cycle_cost, *cycle_solves) {
+                    *usable_factor = false;
+                }
+                *cycle_cost += used as f64;
+                *cycle_solves += 1;
             }
             return Ok(());
         }
@@ -716,6 +752,9 @@ impl ReducedSystem {
             lower,
             lower_values,
             usable_factor,
+            refactor_cost,
+            cycle_cost,
+            cycle_solves,
         } = &mut self.method
         else {
             unreachable!()
@@ -729,6 +768,9 @@ impl ReducedSystem {
         chol.factorize(lower_values)?;
         self.stats.factorisations += 1;
         *usable_factor = true;
+        // this solve: the factorisation and about one iteration's worth of solve
+        *cycle_cost = *refactor_cost + 1.0;
+        *cycle_solves = 1;
         x.copy_from_slice(&self.rhs);
         chol.solve_in_place(x, columns);
         Ok(())
@@ -840,5 +882,32 @@ impl ReducedSystem {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The renewal rule: a cycle that paid a factorisation of 20 iterations
+    /// (and its solve, 1) keeps the factor while a solve costs less than
+    /// the average so far, and ends after one that costs more.
+    #[test]
+    fn a_factor_is_kept_while_a_solve_costs_less_than_the_average() {
+        let mut cost = 21.0;
+        let mut solves = 1;
+        for used in [4, 4, 5, 5, 6] {
+            assert!(
+                !refactorise_next(used, cost, solves),
+                "{used} of {cost}/{solves}"
+            );
+            cost += used as f64;
+            solves += 1;
+        }
+        // average now 45 / 6 = 7.5
+        assert!(!refactorise_next(7, cost, solves));
+        assert!(refactorise_next(8, cost, solves));
+        // nothing to compare with before the cycle's first solve
+        assert!(!refactorise_next(100, 0.0, 0));
     }
 }

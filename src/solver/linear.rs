@@ -74,6 +74,14 @@ impl LowerPattern {
     }
 }
 
+/// How much faster a supernodal factorisation runs per multiply-add than a
+/// sparse triangular solve per factor entry (dense blocks, both threads,
+/// against a memory-bound sweep over L). Measured on the corkscrew,
+/// `delaunay:1000000:1` (53 M factor entries a system, 2 threads): a
+/// factorisation took 3.1 s and a CG iteration on its factor 0.27 s, 11.6
+/// iterations, where the multiply-add count gives about 155.
+pub const SUPERNODAL_FLOP_SPEEDUP: f64 = 13.0;
+
 /// A sparse Cholesky factorisation whose symbolic part is computed once and
 /// whose numeric part is recomputed in place for new values of the same pattern.
 ///
@@ -279,6 +287,36 @@ impl Cholesky {
         self.l_values.len()
     }
 
+    /// The cost of a numeric factorisation in units of one solve with the
+    /// factor: Σ_j c_j² (c_j the entries of column j of L, the
+    /// multiply-adds of a left-looking factorisation) over 2 nnz(L) (the
+    /// forward and backward substitutions), and for a supernodal factor
+    /// divided by [`SUPERNODAL_FLOP_SPEEDUP`]. Deterministic: read off the
+    /// symbolic analysis, not a clock.
+    pub fn factorisation_in_solves(&self) -> f64 {
+        let squares: f64 = match self.symbolic.raw() {
+            SymbolicCholeskyRaw::Simplicial(s) => s
+                .col_ptr()
+                .windows(2)
+                .map(|w| ((w[1] - w[0]) as f64).powi(2))
+                .sum(),
+            SymbolicCholeskyRaw::Supernodal(s) => {
+                let (begin, end) = (s.supernode_begin(), s.supernode_end());
+                let rows = s.col_ptr_for_row_idx();
+                (0..s.n_supernodes())
+                    .map(|k| {
+                        let below = (rows[k + 1] - rows[k]) as f64;
+                        (begin[k]..end[k])
+                            .map(|j| ((end[k] - j) as f64 + below).powi(2))
+                            .sum::<f64>()
+                    })
+                    .sum::<f64>()
+                    / SUPERNODAL_FLOP_SPEEDUP
+            }
+        };
+        squares / (2.0 * self.l_values.len().max(1) as f64)
+    }
+
     /// Numeric factorisation for `values`, laid out as the pattern's `row_idx`.
     pub fn factorize(&mut self, values: &[f64]) -> Result<(), LinearError> {
         assert_eq!(values.len(), self.pattern.nnz());
@@ -458,5 +496,33 @@ mod tests {
                 .fold(0.0, f64::max);
             assert!(err < 1e-13, "{columns} columns: max difference {err:e}");
         }
+    }
+
+    /// A tridiagonal factor has two entries a column (one in the last):
+    /// Σ c_j² = 4 (n − 1) + 1 over 2 nnz(L) = 2 (2n − 1).
+    #[test]
+    fn factorisation_cost_of_a_tridiagonal_factor() {
+        let n = 50;
+        let mut col_ptr = vec![0];
+        let mut row_idx = vec![];
+        for j in 0..n {
+            row_idx.push(j);
+            if j + 1 < n {
+                row_idx.push(j + 1);
+            }
+            col_ptr.push(row_idx.len());
+        }
+        let chol = Cholesky::analyse(
+            LowerPattern {
+                n,
+                col_ptr,
+                row_idx,
+            },
+            Par::Seq,
+        )
+        .unwrap();
+        assert_eq!(chol.factor_nnz(), 2 * n - 1);
+        let want = (4 * (n - 1) + 1) as f64 / (2 * (2 * n - 1)) as f64;
+        assert!((chol.factorisation_in_solves() - want).abs() < 1e-12);
     }
 }
