@@ -42,8 +42,8 @@ pub fn run_adapt(args: &AdaptArgs) -> Result<(), CliError> {
         quadrature: args.quadrature.into(),
     };
     let parallelism = parallelism(args.threads);
-    let adapted = solver::adapt_with_solver(
-        &mesh,
+    let adapted = solver::adapt_owned(
+        mesh,
         surface.as_ref(),
         &params,
         parallelism,

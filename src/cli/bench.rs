@@ -42,8 +42,8 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
     for spec in &args.generate {
         let spec = GenerateSpec::parse(spec).map_err(CliError::input)?;
         let mesh = spec.generate(&surface.domain()).map_err(CliError::input)?;
-        let adapted = solver::adapt_with_solver(
-            &mesh,
+        let adapted = solver::adapt_owned(
+            mesh,
             surface.as_ref(),
             &params,
             parallelism,

@@ -178,6 +178,7 @@ fn solve(
         .build()
         .map_err(|e| (job_error("invalid_input", e), false))?;
     let mesh = json::decode(&input).map_err(|e| (job_error("invalid_input", e), false))?;
+    drop(input);
     let parallelism = if threads <= 1 {
         Parallelism::Sequential
     } else {
@@ -197,11 +198,12 @@ fn solve(
             Control::Continue
         }
     };
-    match solver::adapt(
-        &mesh,
+    match solver::adapt_owned(
+        mesh,
         surface.as_ref(),
         &spec.params,
         parallelism,
+        solver::LinearSolver::Auto,
         &mut observer,
     ) {
         Ok(adapted) => {

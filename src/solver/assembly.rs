@@ -228,8 +228,8 @@ const MAX_COLOURS: usize = 64;
 pub struct Assembly {
     /// Row starts: the entries of row i are `row_start[i]..row_start[i + 1]`.
     pub row_start: Vec<usize>,
-    /// Column of each entry.
-    pub col: Vec<usize>,
+    /// Column of each entry (32-bit: the slots of a cell are too).
+    pub col: Vec<u32>,
     /// K's values, one per entry (bits of f64; see the module doc).
     values: Vec<AtomicU64>,
     /// f for both coordinates, one per node.
@@ -296,11 +296,14 @@ impl Assembly {
         for r in &rows {
             row_start.push(row_start.last().unwrap() + r.len());
         }
-        let col: Vec<usize> = rows.into_iter().flatten().collect();
         assert!(
-            col.len() < u32::MAX as usize,
+            row_start[n] < u32::MAX as usize && n < u32::MAX as usize,
             "matrix too large for 32-bit slots"
         );
+        let mut col = Vec::with_capacity(row_start[n]);
+        for r in rows {
+            col.extend(r.into_iter().map(|j| j as u32));
+        }
         let mut slots = vec![u32::MAX; mesh.cells.len() * SLOT_STRIDE];
         slots
             .par_chunks_mut(SLOT_STRIDE)
@@ -312,7 +315,7 @@ impl Assembly {
                     let row = &col[row_start[nodes[a]]..row_start[nodes[a] + 1]];
                     for b in 0..k {
                         let pos = row
-                            .binary_search(&nodes[b])
+                            .binary_search(&(nodes[b] as u32))
                             .expect("pattern holds the cell");
                         s[a * k + b] = (row_start[nodes[a]] + pos) as u32;
                     }
@@ -409,7 +412,9 @@ impl Assembly {
     /// The slot of entry (row, col), if it is in the pattern.
     pub fn slot(&self, row: usize, col: usize) -> Option<usize> {
         let r = &self.col[self.row_start[row]..self.row_start[row + 1]];
-        r.binary_search(&col).ok().map(|p| self.row_start[row] + p)
+        r.binary_search(&(col as u32))
+            .ok()
+            .map(|p| self.row_start[row] + p)
     }
 
     /// y = K x over all nodes (for tests and residuals).
@@ -418,7 +423,7 @@ impl Assembly {
             .into_par_iter()
             .map(|i| {
                 (self.row_start[i]..self.row_start[i + 1])
-                    .map(|s| self.value(s) * x[self.col[s]])
+                    .map(|s| self.value(s) * x[self.col[s] as usize])
                     .sum()
             })
             .collect()

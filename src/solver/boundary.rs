@@ -299,7 +299,7 @@ fn reduced_entries(
         entries.clear();
         for &j in &nodes[node_start[jj]..node_start[jj + 1]] {
             for s in asm.row_start[j]..asm.row_start[j + 1] {
-                let ii = index[asm.col[s]];
+                let ii = index[asm.col[s] as usize];
                 if ii != usize::MAX {
                     entries.push((ii, s));
                 }
@@ -320,6 +320,9 @@ fn reduced_entries(
         }
         out.ptr.push(out.idx.len());
     }
+    // kept for the run: no growth slack
+    out.slots.shrink_to_fit();
+    out.slot_start.shrink_to_fit();
     out
 }
 
@@ -692,7 +695,7 @@ impl ReducedSystem {
                 for &i in &nodes[node_start[ii]..node_start[ii + 1]] {
                     b -= lambda2 * asm.driving(c, i);
                     for s in asm.row_start[i]..asm.row_start[i + 1] {
-                        let j = asm.col[s];
+                        let j = asm.col[s] as usize;
                         if fixed[j] {
                             b -= asm.value(s) * uv[j][c];
                         }

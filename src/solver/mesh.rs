@@ -284,9 +284,9 @@ impl Mesh {
 /// Edge adjacency and boundary structure of a mesh.
 #[derive(Clone, Debug)]
 pub struct Topology {
-    /// Undirected edges (a < b).
+    /// Undirected edges (a < b); empty after [`Topology::forget_edges`].
     pub edges: Vec<[usize; 2]>,
-    /// Edges used by exactly one cell.
+    /// Edges used by exactly one cell; empty after [`Topology::forget_edges`].
     pub boundary_edges: Vec<[usize; 2]>,
     /// Edge-connected neighbours of each node, in CSR form: the neighbours of
     /// node i are `neighbours[neighbour_start[i]..neighbour_start[i + 1]]`, sorted.
@@ -381,6 +381,14 @@ impl Topology {
             on_boundary,
             unused,
         })
+    }
+
+    /// Frees the edge lists, keeping the adjacency and the node flags: the
+    /// Picard iteration reads only those after its setup (at 10⁶ nodes the
+    /// edges are 32 MB).
+    pub fn forget_edges(&mut self) {
+        self.edges = Vec::new();
+        self.boundary_edges = Vec::new();
     }
 
     pub fn neighbours_of(&self, node: usize) -> &[usize] {

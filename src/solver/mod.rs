@@ -238,7 +238,21 @@ pub fn adapt_with_solver(
     progress: &mut dyn Progress,
 ) -> Result<Adapted, SolveError> {
     params.validate()?;
-    let mut mesh = mesh.clone();
+    adapt_owned(mesh.clone(), surface, params, parallelism, solver, progress)
+}
+
+/// [`adapt_with_solver`] on a mesh the caller gives up: no copy of it is
+/// made, and its cells become the adapted mesh's (for callers that read a
+/// mesh only to adapt it: a million-node mesh's cells are 40 MB).
+pub fn adapt_owned(
+    mut mesh: Mesh,
+    surface: &dyn Surface,
+    params: &Params,
+    parallelism: Parallelism,
+    solver: LinearSolver,
+    progress: &mut dyn Progress,
+) -> Result<Adapted, SolveError> {
+    params.validate()?;
     let check = mesh.validate(&surface.domain())?;
     let threads = match parallelism {
         Parallelism::Sequential => 1,
@@ -256,7 +270,7 @@ pub fn adapt_with_solver(
         .map_err(|e| SolveError::Threads(e.to_string()))?;
     pool.install(|| {
         picard::run(
-            &mesh,
+            mesh,
             check.reoriented,
             surface,
             params,

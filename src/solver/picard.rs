@@ -222,7 +222,7 @@ impl<'a> Stepper<'a> {
     ) -> Result<Self, SolveError> {
         let start = Instant::now();
         let domain = surface.domain();
-        let topology = Topology::build(mesh)?;
+        let mut topology = Topology::build(mesh)?;
         let constraints = Constraints::new(
             params.boundary,
             mesh,
@@ -231,6 +231,7 @@ impl<'a> Stepper<'a> {
             surface.periodic(),
         );
         let seams = Seams::from_twins(&constraints.twin, &mesh.uv);
+        topology.forget_edges();
         let asm = Assembly::new(mesh, params.quadrature);
         // see LinearSolver::Auto: multigrid is chosen for quadrilateral meshes only
         let solver = match solver {
@@ -425,7 +426,7 @@ impl<'a> Stepper<'a> {
 /// Runs the Picard iteration on a validated mesh. Called by [`super::adapt`]
 /// inside the thread pool the caller chose.
 pub(super) fn run(
-    mesh: &Mesh,
+    mesh: Mesh,
     reoriented: bool,
     surface: &dyn Surface,
     params: &Params,
@@ -434,10 +435,12 @@ pub(super) fn run(
     progress: &mut dyn Progress,
 ) -> Result<Adapted, SolveError> {
     let start = Instant::now();
-    let mut s = Stepper::new(mesh, surface, params, par, solver)?;
+    let mut s = Stepper::new(&mesh, surface, params, par, solver)?;
     let initial = s.initial.clone();
     let mut best = (initial.folded_cells, initial.mean_deviation_deg, 0usize);
-    let mut best_uv = s.cur.clone();
+    // the best iterate's nodes are kept only where they may be returned
+    let keep_best = params.stop == super::StopRule::Best;
+    let mut best_uv = if keep_best { s.cur.clone() } else { vec![] };
     let mut history = Vec::new();
     let mut damped_steps = 0;
     let mut stop_reason = StopReason::MaxIterations;
@@ -463,7 +466,9 @@ pub(super) fn run(
         );
         if (nfolded, mean) < (best.0, best.1) {
             best = (nfolded, mean, it);
-            best_uv.copy_from_slice(&s.cur);
+            if keep_best {
+                best_uv.copy_from_slice(&s.cur);
+            }
         }
         let info = IterationInfo {
             iteration: it,
@@ -497,6 +502,22 @@ pub(super) fn run(
         super::StopRule::Best => (best_uv, best.2),
         _ => (std::mem::take(&mut s.cur), iterations),
     };
+    let solver = SolverStats {
+        unknowns: [s.constraints.free_count(0), s.constraints.free_count(1)],
+        systems: s.systems.len(),
+        linear: s
+            .systems
+            .iter()
+            .fold(LinearStats::default(), |a, sys| a.combined(sys.stats)),
+        matrix_nnz: s.asm.nnz(),
+        factor_nnz: s.systems.iter().map(|sys| sys.factor_nnz()).sum(),
+        colours: s.asm.colour_count(),
+        threads: rayon::current_num_threads(),
+        phases: s.phases,
+    };
+    // the solver's matrices and hierarchies go before the final quality's
+    // arrays come (the run's peak memory was here)
+    drop(s);
     let final_xyz = quality::positions(surface, &final_uv);
     let (final_quality, cell_quality): (QualitySummary, _) =
         quality::evaluate(&mesh.cells, &final_uv, &final_xyz);
@@ -514,22 +535,10 @@ pub(super) fn run(
         damped_steps,
         history,
         seconds: start.elapsed().as_secs_f64(),
-        solver: SolverStats {
-            unknowns: [s.constraints.free_count(0), s.constraints.free_count(1)],
-            systems: s.systems.len(),
-            linear: s
-                .systems
-                .iter()
-                .fold(LinearStats::default(), |a, sys| a.combined(sys.stats)),
-            matrix_nnz: s.asm.nnz(),
-            factor_nnz: s.systems.iter().map(|sys| sys.factor_nnz()).sum(),
-            colours: s.asm.colour_count(),
-            threads: rayon::current_num_threads(),
-            phases: s.phases,
-        },
+        solver,
     };
     Ok(Adapted {
-        mesh: Mesh::new(final_uv, mesh.cells.clone()),
+        mesh: Mesh::new(final_uv, mesh.cells),
         xyz: final_xyz,
         report,
         cell_quality,
