@@ -77,7 +77,7 @@ impl Csr {
     }
 
     #[inline]
-    fn row(&self, i: usize) -> (&[u32], &[f64]) {
+    pub(super) fn row(&self, i: usize) -> (&[u32], &[f64]) {
         let r = self.ptr[i]..self.ptr[i + 1];
         (&self.idx[r.clone()], &self.val[r])
     }

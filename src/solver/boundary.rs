@@ -326,6 +326,20 @@ fn reduced_entries(
     out
 }
 
+/// How the entries of a reduced matrix are refilled from K each solve.
+enum Refill {
+    /// Every unknown is one node, numbered in node order (no seam pair): row
+    /// ii of K_ff is the free part of K's row of its node, in the same order,
+    /// so no table is kept (at 10⁶ nodes it would be 36 MB a system).
+    Rows,
+    /// Entry e sums K's entries at `slots[start[e]..start[e + 1]]`: with
+    /// seam pairs, whose unknowns sum two nodes' rows and columns.
+    Summed { start: Vec<u32>, slots: Vec<u32> },
+}
+
+/// Rows of a reduced matrix refilled by one task ([`Refill::Rows`]).
+const ROWS_PER_BLOCK: usize = 2048;
+
 /// How a reduced system is solved.
 enum Method {
     /// Sparse Cholesky; the factor of an earlier K preconditions CG.
@@ -399,10 +413,8 @@ pub struct ReducedSystem {
     /// unknown k are `nodes[node_start[k]..node_start[k + 1]]`.
     node_start: Vec<usize>,
     nodes: Vec<usize>,
-    /// Full-K slots summed into each stored entry (see [`Entries`]); no
-    /// starts when every entry has exactly one slot.
-    slot_start: Vec<u32>,
-    slots: Vec<u32>,
+    /// How the entries are refilled from K (see [`Refill`]).
+    refill: Refill,
     /// K restricted to the free nodes (all of it: CG multiplies by it on
     /// both paths), refilled in place from the assembly each solve.
     matrix: Csr,
@@ -468,10 +480,15 @@ impl ReducedSystem {
         }
         let mut e = reduced_entries(asm, &index, &node_start, &nodes);
         let entries = e.slot_start.len() - 1;
-        if e.slots.len() == entries {
-            // one slot per entry (no seam pair): the table of starts is the identity
-            e.slot_start = vec![];
-        }
+        let refill = if nodes.len() == count {
+            // one node an unknown, numbered in node order: see Refill::Rows
+            Refill::Rows
+        } else {
+            Refill::Summed {
+                start: std::mem::take(&mut e.slot_start),
+                slots: std::mem::take(&mut e.slots),
+            }
+        };
         let matrix = Csr {
             rows: count,
             cols: count,
@@ -531,8 +548,7 @@ impl ReducedSystem {
             coords,
             node_start,
             nodes,
-            slot_start: e.slot_start,
-            slots: e.slots,
+            refill,
             method,
             stats: LinearStats::default(),
         })
@@ -671,22 +687,7 @@ impl ReducedSystem {
         if m == 0 {
             return Ok(());
         }
-        let (slot_start, slots) = (&self.slot_start, &self.slots);
-        let refill = |e: usize| -> f64 {
-            if slot_start.is_empty() {
-                return asm.value(slots[e] as usize);
-            }
-            slots[slot_start[e] as usize..slot_start[e + 1] as usize]
-                .iter()
-                .map(|&s| asm.value(s as usize))
-                .sum()
-        };
-        self.matrix
-            .val
-            .par_iter_mut()
-            .enumerate()
-            .with_min_len(4096)
-            .for_each(|(e, v)| *v = refill(e));
+        self.refill_matrix(asm, fixed);
         let (node_start, nodes) = (&self.node_start, &self.nodes);
         for (k, &c) in self.coords.iter().enumerate() {
             let rhs = &mut self.rhs[k * m..(k + 1) * m];
@@ -724,6 +725,51 @@ impl ReducedSystem {
             }
         }
         Ok(())
+    }
+
+    /// Copies K_ff's entries from the assembly into `matrix`.
+    fn refill_matrix(&mut self, asm: &Assembly, fixed: &[bool]) {
+        let matrix = &mut self.matrix;
+        match &self.refill {
+            Refill::Rows => {
+                // blocks of rows, each writing its own part of the values
+                let mut blocks = Vec::with_capacity(matrix.rows / ROWS_PER_BLOCK + 1);
+                let mut rest = &mut matrix.val[..];
+                for r0 in (0..matrix.rows).step_by(ROWS_PER_BLOCK) {
+                    let r1 = (r0 + ROWS_PER_BLOCK).min(matrix.rows);
+                    let (block, tail) = rest.split_at_mut(matrix.ptr[r1] - matrix.ptr[r0]);
+                    blocks.push((r0..r1, block));
+                    rest = tail;
+                }
+                let (ptr, nodes) = (&matrix.ptr, &self.nodes);
+                blocks.into_par_iter().for_each(|(rows, block)| {
+                    let mut out = block.iter_mut();
+                    for ii in rows {
+                        let i = nodes[ii];
+                        let mut written = 0;
+                        for s in asm.row_start[i]..asm.row_start[i + 1] {
+                            if !fixed[asm.col[s] as usize] {
+                                *out.next().expect("a reduced row as long as K's free part") =
+                                    asm.value(s);
+                                written += 1;
+                            }
+                        }
+                        assert_eq!(written, ptr[ii + 1] - ptr[ii], "reduced row {ii} changed");
+                    }
+                });
+            }
+            Refill::Summed { start, slots } => matrix
+                .val
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(4096)
+                .for_each(|(e, v)| {
+                    *v = slots[start[e] as usize..start[e + 1] as usize]
+                        .iter()
+                        .map(|&s| asm.value(s as usize))
+                        .sum()
+                }),
+        }
     }
 
     /// The direct path: CG on a stale factor, else refactorise and solve.
@@ -890,7 +936,78 @@ impl ReducedSystem {
 
 #[cfg(test)]
 mod tests {
+    use super::super::assembly::ElementParams;
+    use super::super::generate;
+    use super::super::surface::{Builtin, Surface};
+    use super::super::{Quadrature, TargetMetric};
     use super::*;
+
+    /// Every reduced matrix, refilled by rows (a plain surface) or by summed
+    /// slots (the cylinder's periodic seam), is K on its free nodes with a
+    /// seam pair's rows and columns added.
+    #[test]
+    fn reduced_matrices_are_k_on_the_free_nodes() {
+        for surface in [Builtin::Table, Builtin::Cylinder] {
+            let mesh = generate::structured(&surface.domain(), 7, 6).unwrap();
+            let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
+            let p = ElementParams {
+                metric: TargetMetric::Euclidean,
+                c: 0.0,
+                driving: true,
+                quadrature: Quadrature::Gauss2,
+            };
+            asm.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &surface, &p)
+                .unwrap();
+            let topology = Topology::build(&mesh).unwrap();
+            let constraints = Constraints::new(
+                BoundaryCondition::Sliding,
+                &mesh,
+                &topology,
+                &surface.domain(),
+                surface.periodic(),
+            );
+            let mut pairs = 0;
+            for c in 0..2 {
+                let (fixed, twin) = (&constraints.fixed[c], &constraints.twin[c]);
+                let mut sys = ReducedSystem::new(
+                    &asm,
+                    fixed,
+                    twin,
+                    vec![c],
+                    faer::Par::Seq,
+                    LinearSolver::Direct,
+                )
+                .unwrap();
+                pairs += sys.nodes.len() - sys.unknowns();
+                sys.refill_matrix(&asm, fixed);
+                let k = |i: usize, j: usize| asm.slot(i, j).map_or(0.0, |s| asm.value(s));
+                for ii in 0..sys.unknowns() {
+                    for jj in 0..sys.unknowns() {
+                        let want: f64 = sys
+                            .nodes_of(ii)
+                            .iter()
+                            .flat_map(|&i| sys.nodes_of(jj).iter().map(move |&j| (i, j)))
+                            .map(|(i, j)| k(i, j))
+                            .sum();
+                        let (idx, val) = sys.matrix.row(ii);
+                        let got = idx
+                            .iter()
+                            .position(|&j| j as usize == jj)
+                            .map_or(0.0, |p| val[p]);
+                        assert!(
+                            (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+                            "{surface:?} coordinate {c}: ({ii}, {jj}) {got} against {want}"
+                        );
+                    }
+                }
+            }
+            assert_eq!(
+                pairs > 0,
+                surface.periodic() != [false, false],
+                "{surface:?}"
+            );
+        }
+    }
 
     /// The renewal rule: a cycle that paid a factorisation of 20 iterations
     /// (and its solve, 1) keeps the factor while a solve costs less than

@@ -295,7 +295,8 @@ impl<'a> Stepper<'a> {
             eparams,
             initial,
             next: cur.clone(),
-            trial: cur.clone(),
+            // allocated on the first damped step (most runs take none)
+            trial: Vec::new(),
             reference: Vec::with_capacity(cur.len()),
             cur,
             xyz,
@@ -379,6 +380,7 @@ impl<'a> Stepper<'a> {
         let mut step = 1.0;
         if creates_fold(mesh, &self.degenerate, &self.next, surface) {
             let mut ok = false;
+            self.trial.resize(self.next.len(), [0.0; 2]);
             for _ in 0..MAX_HALVINGS {
                 step *= 0.5;
                 self.trial
