@@ -401,8 +401,9 @@ async fn bad_inputs_get_problems_and_the_server_stays_healthy(store: Store) {
         .await
         .unwrap();
     assert_problem(r, 422, "glb").await;
-    // over the body limit
-    let big = vec![b' '; 200 * 1024];
+    // over the body limit, by a byte (a body that fits the socket buffers:
+    // reqwest writes it before it reads the early 413)
+    let big = vec![b' '; 64 * 1024 + 1];
     assert_problem(post_raw("application/json", big).await, 413, "limit").await;
     // unknown job, unknown route, wrong method
     let r = s.get("/v1/jobs/no-such-job").await;
@@ -835,35 +836,34 @@ async fn oversized_and_slow_requests_are_cut_off() {
     .await;
     let addr = s.base.trim_start_matches("http://").to_string();
 
-    // A declared 2 GiB body: 413 before a byte of it is sent.
-    let mut c = TcpStream::connect(&addr).await.unwrap();
-    c.write_all(
-        b"POST /v1/jobs HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\n\
-          Content-Length: 2147483648\r\n\r\n",
-    )
-    .await
-    .unwrap();
-    let (answer, _) = read_until_closed(&mut c, Duration::from_secs(5)).await;
-    assert!(answer.starts_with("HTTP/1.1 413"), "{answer}");
-    assert!(answer.contains("application/problem+json"), "{answer}");
-    assert!(answer.contains("the limit is 1048576"), "{answer}");
-    // the body stays unread, so the connection cannot carry another request
-    assert!(
-        answer.to_ascii_lowercase().contains("connection: close"),
-        "{answer}"
-    );
-
-    // The same through reqwest, on the JSON and the quality routes.
+    // A declared 2 GiB body, on the JSON and the quality routes: 413 before
+    // a byte of it is sent. (A raw connection: a client such as reqwest that
+    // writes the body before it reads may see the connection closed under
+    // it instead of the answer, which is a race of the client's, not a
+    // verdict on the server.)
     for path in ["/v1/jobs", "/v1/quality"] {
-        let r = s
-            .client
-            .post(s.url(path))
-            .header("content-type", "application/json")
-            .body(vec![b' '; LIMIT + 1])
-            .send()
-            .await
-            .unwrap();
-        assert_problem(r, 413, "limit").await;
+        let mut c = TcpStream::connect(&addr).await.unwrap();
+        c.write_all(
+            format!(
+                "POST {path} HTTP/1.1\r\nHost: t\r\nContent-Type: application/json\r\n\
+                 Content-Length: 2147483648\r\n\r\n"
+            )
+            .as_bytes(),
+        )
+        .await
+        .unwrap();
+        let (answer, _) = read_until_closed(&mut c, Duration::from_secs(5)).await;
+        assert!(answer.starts_with("HTTP/1.1 413"), "{path}: {answer}");
+        assert!(
+            answer.contains("application/problem+json"),
+            "{path}: {answer}"
+        );
+        assert!(answer.contains("the limit is 1048576"), "{path}: {answer}");
+        // the body stays unread, so the connection cannot carry another request
+        assert!(
+            answer.to_ascii_lowercase().contains("connection: close"),
+            "{path}: {answer}"
+        );
     }
 
     // A chunked body (no declared length) is cut off once it passes the
