@@ -240,35 +240,26 @@ impl<'a> Stepper<'a> {
             }
             s => s,
         };
-        let systems = if constraints.same_for_both() {
-            vec![ReducedSystem::new(
-                &asm,
-                &constraints.fixed[0],
-                &constraints.twin[0],
-                vec![0, 1],
-                par,
-                solver,
-            )?]
+        // one system for both coordinates when their Dirichlet sets agree
+        let groups = if constraints.same_for_both() {
+            vec![vec![0, 1]]
         } else {
-            vec![
-                ReducedSystem::new(
-                    &asm,
-                    &constraints.fixed[0],
-                    &constraints.twin[0],
-                    vec![0],
-                    par,
-                    solver,
-                )?,
-                ReducedSystem::new(
-                    &asm,
-                    &constraints.fixed[1],
-                    &constraints.twin[1],
-                    vec![1],
-                    par,
-                    solver,
-                )?,
-            ]
+            vec![vec![0], vec![1]]
         };
+        let systems = groups
+            .into_iter()
+            .map(|coords| {
+                let c = coords[0];
+                ReducedSystem::new(
+                    &asm,
+                    &constraints.fixed[c],
+                    &constraints.twin[c],
+                    coords,
+                    par,
+                    solver,
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         let eparams = ElementParams {
             metric: params.metric,
             c: params.c,
