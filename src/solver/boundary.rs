@@ -673,8 +673,8 @@ impl ReducedSystem {
     }
 
     /// Solves K_ff a_f = −λ² f_f − K_fd a_d for this system's coordinates with
-    /// the current K, writing the free nodes' new values into `out`. `uv` holds
-    /// the Dirichlet values and the warm start.
+    /// the current K. `uv` holds the Dirichlet values; `out` holds the warm
+    /// start on entry and the free nodes' new values on return.
     pub fn solve(
         &mut self,
         asm: &Assembly,
@@ -709,7 +709,7 @@ impl ReducedSystem {
         let mut x = vec![0.0; m * columns];
         for (k, &c) in self.coords.iter().enumerate() {
             for (ii, xi) in x[k * m..(k + 1) * m].iter_mut().enumerate() {
-                *xi = uv[self.nodes_of(ii)[0]][c];
+                *xi = out[self.nodes_of(ii)[0]][c];
             }
         }
         if self.is_multigrid() {

@@ -199,6 +199,8 @@ pub struct Stepper<'a> {
     /// The quality of the input mesh.
     pub initial: QualitySummary,
     cur: Vec<[f64; 2]>,
+    /// The iterate before `cur` (the input mesh before the first step).
+    prev: Vec<[f64; 2]>,
     next: Vec<[f64; 2]>,
     trial: Vec<[f64; 2]>,
     reference: Vec<[f64; 2]>,
@@ -286,6 +288,7 @@ impl<'a> Stepper<'a> {
             eparams,
             initial,
             next: cur.clone(),
+            prev: cur.clone(),
             // allocated on the first damped step (most runs take none)
             trial: Vec::new(),
             reference: Vec::with_capacity(cur.len()),
@@ -338,8 +341,19 @@ impl<'a> Stepper<'a> {
     /// The linear phase: every reduced system solved with the K and f of the
     /// last [`Stepper::assemble`], from the current iterate to the candidate
     /// next one (the iterate itself does not change, so this may be repeated).
+    ///
+    /// Each solve starts from the linear extrapolation 2 a_k − a_{k−1} of the
+    /// last two iterates: once the metric follows the mesh every iteration
+    /// moves the nodes by about the same displacement, so it starts CG far
+    /// closer to the solution than a_k does (fewer CG iterations; the
+    /// residual tolerance, not the start, decides the accuracy). Nodes and
+    /// coordinates that do not move stay exactly where they are (2a − a = a).
     pub fn solve_linear(&mut self) -> Result<(), SolveError> {
-        self.next.copy_from_slice(&self.cur);
+        self.next
+            .par_iter_mut()
+            .zip(self.cur.par_iter().zip(&self.prev))
+            .with_min_len(4096)
+            .for_each(|(n, (c, p))| *n = [2.0 * c[0] - p[0], 2.0 * c[1] - p[1]]);
         for sys in &mut self.systems {
             let fixed = &self.constraints.fixed[sys.coords[0]];
             sys.solve(
@@ -396,6 +410,8 @@ impl<'a> Stepper<'a> {
             .zip(&self.next)
             .map(|(a, b)| (a[0] - b[0]).hypot(a[1] - b[1]))
             .reduce(|| 0.0, f64::max);
+        // prev <- cur <- next (next's old contents are overwritten next time)
+        std::mem::swap(&mut self.prev, &mut self.cur);
         std::mem::swap(&mut self.cur, &mut self.next);
         let cur = &self.cur;
         self.degenerate
