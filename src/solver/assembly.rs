@@ -22,8 +22,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::mesh::{Cell, Mesh};
-use super::metric::{MetricError, metric_terms};
-use super::surface::{Surface, height_gradient};
+use super::metric::MetricError;
+use super::surface::{Surface, beltrami_of_jet, height_gradient};
 use super::target_metric::{Diffusion, TargetError, TargetMetric, diffusion};
 
 /// Gauss rule for quadrilaterals.
@@ -143,27 +143,33 @@ fn integrate<const K: usize>(
     p: &ElementParams,
 ) -> Result<Element, AssemblyError> {
     let mut e = Element::default();
+    let quadratic_metric = p.metric.is_quadratic();
     for q in rule {
         let mut jac = [[0.0; 2]; 2];
-        let mut jac_cur = [[0.0; 2]; 2];
         let mut pos = [0.0; 2];
         for n in 0..K {
             for i in 0..2 {
                 for a in 0..2 {
                     jac[i][a] += reference[n][i] * q.dphi[n][a];
-                    jac_cur[i][a] += cur[n][i] * q.dphi[n][a];
                 }
                 pos[i] += q.phi[n] * cur[n][i];
             }
         }
-        let jet = (p.driving || p.metric.is_quadratic()).then(|| surface.jet(pos[0], pos[1]));
-        let quadratic = match (&jet, p.metric.is_quadratic()) {
-            (Some(j), true) => Some((p.c, height_gradient(j))),
-            _ => None,
-        };
+        // the jet only where the quadratic term needs the height gradient;
+        // the driving term asks the surface for (F, G) alone (Eq. 14)
+        let jet = quadratic_metric.then(|| surface.jet(pos[0], pos[1]));
+        let quadratic = jet.as_ref().map(|j| (p.c, height_gradient(j)));
         let d: Diffusion = match diffusion(jac, quadratic) {
             Ok(d) => d,
             Err(TargetError::Degenerate { .. }) => {
+                let mut jac_cur = [[0.0; 2]; 2];
+                for n in 0..K {
+                    for i in 0..2 {
+                        for a in 0..2 {
+                            jac_cur[i][a] += cur[n][i] * q.dphi[n][a];
+                        }
+                    }
+                }
                 diffusion(jac_cur, quadratic).map_err(|source| AssemblyError::Target {
                     cell: usize::MAX,
                     source,
@@ -189,25 +195,18 @@ fn integrate<const K: usize>(
             }
         }
         if p.driving {
-            let jet = jet.expect("evaluated when driving");
-            let mt = metric_terms(&jet).map_err(|source| AssemblyError::Metric {
+            let fg = match &jet {
+                Some(j) => beltrami_of_jet(j, pos[0], pos[1]),
+                None => surface.beltrami(pos[0], pos[1]),
+            }
+            .map_err(|source| AssemblyError::Metric {
                 cell: usize::MAX,
-                source: match source {
-                    MetricError::Singular { det, .. } => MetricError::Singular {
-                        u: pos[0],
-                        v: pos[1],
-                        det,
-                    },
-                    MetricError::NotFinite { .. } => MetricError::NotFinite {
-                        u: pos[0],
-                        v: pos[1],
-                    },
-                },
+                source,
             })?;
             for m in 0..K {
                 let s = q.w * q.phi[m] * d.sqrt_g;
-                e.f[0][m] += s * mt.beltrami[0];
-                e.f[1][m] += s * mt.beltrami[1];
+                e.f[0][m] += s * fg[0];
+                e.f[1][m] += s * fg[1];
             }
         }
     }

@@ -105,12 +105,19 @@ pub fn metric_terms(j: &Jet) -> Result<MetricTerms, MetricError> {
     })
 }
 
+impl MetricError {
+    /// The same error, located at (u, v).
+    pub fn at(self, u: f64, v: f64) -> MetricError {
+        match self {
+            MetricError::Singular { det, .. } => MetricError::Singular { u, v, det },
+            MetricError::NotFinite { .. } => MetricError::NotFinite { u, v },
+        }
+    }
+}
+
 /// [`metric_terms`] of a surface at (u, v), with the location in the error.
 pub fn metric_at(surface: &dyn Surface, u: f64, v: f64) -> Result<MetricTerms, MetricError> {
-    metric_terms(&surface.jet(u, v)).map_err(|e| match e {
-        MetricError::Singular { det, .. } => MetricError::Singular { u, v, det },
-        MetricError::NotFinite { .. } => MetricError::NotFinite { u, v },
-    })
+    metric_terms(&surface.jet(u, v)).map_err(|e| e.at(u, v))
 }
 
 /// Gaussian curvature K = (LN − M²)/(h_uu h_vv − h_uv²) with L = x_uu·n,
@@ -157,6 +164,33 @@ mod tests {
             close(m.h.huv, v.cos(), 1e-13);
             close(m.beltrami[0], v.sin(), 1e-12);
             close(m.beltrami[1], -(2.0 * v).sin(), 1e-12);
+        }
+    }
+
+    /// The closed forms of [`Surface::beltrami`] agree with Eq. 14 evaluated
+    /// on the jet, on a grid over every built-in surface's domain.
+    #[test]
+    fn closed_form_beltrami_differentials_match_the_jet() {
+        for b in Builtin::ALL {
+            let d = b.domain();
+            for i in 0..=16 {
+                for j in 0..=16 {
+                    let u = d.u0 + d.width() * i as f64 / 16.0;
+                    let v = d.v0 + d.height() * j as f64 / 16.0;
+                    let got = b.beltrami(u, v).unwrap();
+                    let want = metric_at(&b, u, v).unwrap().beltrami;
+                    for c in 0..2 {
+                        let tol = 1e-12 * want[c].abs().max(1.0);
+                        assert!(
+                            (got[c] - want[c]).abs() <= tol,
+                            "{} at ({u}, {v}), component {c}: {} vs {}",
+                            b.name(),
+                            got[c],
+                            want[c]
+                        );
+                    }
+                }
+            }
         }
     }
 

@@ -14,6 +14,8 @@ pub mod spec;
 use num_dual::{DualNum, HyperDual64};
 use serde::{Deserialize, Serialize};
 
+use super::metric::{MetricError, metric_terms};
+
 pub use catalog::{Builtin, catalog};
 pub use expr::{ExplicitSurface, Expr, ExprError, ParametricSurface};
 pub use spec::SurfaceSpec;
@@ -159,6 +161,13 @@ pub fn jet_of<M: ParametricMap + ?Sized>(map: &M, u: f64, v: f64) -> Jet {
     }
 }
 
+/// (F, G) of Eq. 14 from the jet at (u, v), errors located there.
+pub fn beltrami_of_jet(jet: &Jet, u: f64, v: f64) -> Result<[f64; 2], MetricError> {
+    metric_terms(jet)
+        .map(|m| m.beltrami)
+        .map_err(|e| e.at(u, v))
+}
+
 /// The gradient (z_u, z_v) of the height z(u, v) from a jet, used by the
 /// quadratic target metric (METHOD.md: h_quad = c [f_u², f_u f_v; f_u f_v, f_v²]
 /// for z = f(u, v)). For a graph it is exactly (f_u, f_v).
@@ -193,6 +202,13 @@ pub trait Surface: Send + Sync {
     fn position(&self, u: f64, v: f64) -> [f64; 3];
     /// x(u, v) with its exact first and second derivatives.
     fn jet(&self, u: f64, v: f64) -> Jet;
+    /// The Beltrami differentials (F, G) = (Δ_S u, Δ_S v) at (u, v) (paper
+    /// Eq. 14), the only surface input of the driving term. By default Eq. 14
+    /// on the jet ([`metric_terms`]); a surface with a closed form overrides
+    /// it, since the assembly asks for it at every quadrature point.
+    fn beltrami(&self, u: f64, v: f64) -> Result<[f64; 2], MetricError> {
+        beltrami_of_jet(&self.jet(u, v), u, v)
+    }
     /// Name, formula and flags, for reports and the catalog.
     fn info(&self) -> SurfaceInfo;
 }
