@@ -172,23 +172,18 @@ mod tests {
     #[test]
     fn closed_form_beltrami_differentials_match_the_jet() {
         for b in Builtin::ALL {
-            let d = b.domain();
-            for i in 0..=16 {
-                for j in 0..=16 {
-                    let u = d.u0 + d.width() * i as f64 / 16.0;
-                    let v = d.v0 + d.height() * j as f64 / 16.0;
-                    let got = b.beltrami(u, v).unwrap();
-                    let want = metric_at(&b, u, v).unwrap().beltrami;
-                    for c in 0..2 {
-                        let tol = 1e-12 * want[c].abs().max(1.0);
-                        assert!(
-                            (got[c] - want[c]).abs() <= tol,
-                            "{} at ({u}, {v}), component {c}: {} vs {}",
-                            b.name(),
-                            got[c],
-                            want[c]
-                        );
-                    }
+            for (u, v) in b.domain().grid(16) {
+                let got = b.beltrami(u, v).unwrap();
+                let want = metric_at(&b, u, v).unwrap().beltrami;
+                for c in 0..2 {
+                    let tol = 1e-12 * want[c].abs().max(1.0);
+                    assert!(
+                        (got[c] - want[c]).abs() <= tol,
+                        "{} at ({u}, {v}), component {c}: {} vs {}",
+                        b.name(),
+                        got[c],
+                        want[c]
+                    );
                 }
             }
         }

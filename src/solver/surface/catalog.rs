@@ -341,25 +341,20 @@ mod tests {
     #[test]
     fn closed_form_jets_match_hyper_duals() {
         for b in Builtin::ALL {
-            let d = b.domain();
-            for i in 0..=12 {
-                for j in 0..=12 {
-                    let u = d.u0 + d.width() * i as f64 / 12.0;
-                    let v = d.v0 + d.height() * j as f64 / 12.0;
-                    let (got, want) = (b.jet(u, v), jet_of(&b, u, v));
-                    let parts = |j: &Jet| [j.x, j.xu, j.xv, j.xuu, j.xuv, j.xvv];
-                    for (k, (g, w)) in parts(&got).iter().zip(parts(&want)).enumerate() {
-                        for c in 0..3 {
-                            // hyper-duals lose ~1e-12 where tanh saturates (1 − tanh²)
-                            let tol = 1e-10 * w[c].abs().max(1.0);
-                            assert!(
-                                (g[c] - w[c]).abs() <= tol,
-                                "{} at ({u}, {v}), part {k}[{c}]: {} vs {}",
-                                b.name(),
-                                g[c],
-                                w[c]
-                            );
-                        }
+            for (u, v) in b.domain().grid(12) {
+                let (got, want) = (b.jet(u, v), jet_of(&b, u, v));
+                let parts = |j: &Jet| [j.x, j.xu, j.xv, j.xuu, j.xuv, j.xvv];
+                for (k, (g, w)) in parts(&got).iter().zip(parts(&want)).enumerate() {
+                    for c in 0..3 {
+                        // hyper-duals lose ~1e-12 where tanh saturates (1 − tanh²)
+                        let tol = 1e-10 * w[c].abs().max(1.0);
+                        assert!(
+                            (g[c] - w[c]).abs() <= tol,
+                            "{} at ({u}, {v}), part {k}[{c}]: {} vs {}",
+                            b.name(),
+                            g[c],
+                            w[c]
+                        );
                     }
                 }
             }

@@ -76,6 +76,20 @@ impl Domain {
         uv[0] >= self.u0 - t && uv[0] <= self.u1 + t && uv[1] >= self.v0 - t && uv[1] <= self.v1 + t
     }
 
+    /// The points of a uniform `(n + 1) × (n + 1)` grid over the rectangle,
+    /// corners included (n ≥ 1).
+    pub fn grid(&self, n: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let n = n.max(1);
+        (0..=n).flat_map(move |i| {
+            (0..=n).map(move |j| {
+                (
+                    self.u0 + self.width() * i as f64 / n as f64,
+                    self.v0 + self.height() * j as f64 / n as f64,
+                )
+            })
+        })
+    }
+
     /// Which edges of the domain a point lies on.
     pub fn edges_of(&self, uv: [f64; 2]) -> DomainEdges {
         let t = self.tolerance();
@@ -238,21 +252,15 @@ pub enum SurfaceError {
 /// derivatives and a regular (non-degenerate) metric on a `n × n` sample grid.
 /// Returns the first bad sample point.
 pub fn check_regular(surface: &dyn Surface, n: usize) -> Result<(), SurfaceError> {
-    let d = surface.domain();
-    let n = n.max(2);
-    for i in 0..n {
-        for j in 0..n {
-            let u = d.u0 + d.width() * i as f64 / (n - 1) as f64;
-            let v = d.v0 + d.height() * j as f64 / (n - 1) as f64;
-            let jet = surface.jet(u, v);
-            let all = [jet.x, jet.xu, jet.xv, jet.xuu, jet.xuv, jet.xvv];
-            if all.iter().flatten().any(|c| !c.is_finite()) {
-                return Err(SurfaceError::NotFinite { u, v });
-            }
-            let m = crate::solver::metric::FirstFundamentalForm::from_jet(&jet);
-            if !m.det.is_finite() || m.det <= 0.0 {
-                return Err(SurfaceError::Singular { u, v });
-            }
+    for (u, v) in surface.domain().grid(n.max(2) - 1) {
+        let jet = surface.jet(u, v);
+        let all = [jet.x, jet.xu, jet.xv, jet.xuu, jet.xuv, jet.xvv];
+        if all.iter().flatten().any(|c| !c.is_finite()) {
+            return Err(SurfaceError::NotFinite { u, v });
+        }
+        let m = crate::solver::metric::FirstFundamentalForm::from_jet(&jet);
+        if !m.det.is_finite() || m.det <= 0.0 {
+            return Err(SurfaceError::Singular { u, v });
         }
     }
     Ok(())
