@@ -601,6 +601,10 @@ impl ReducedSystem {
         let mut done: Vec<bool> = (0..k)
             .map(|c| dot(&r[c * m..(c + 1) * m], &r[c * m..(c + 1) * m]).sqrt() <= target[c])
             .collect();
+        if done.iter().all(|d| *d) {
+            self.rhs = b;
+            return Some(0);
+        }
         let Method::Direct { chol, .. } = &mut self.method else {
             unreachable!("direct_pcg on a multigrid system")
         };
@@ -614,10 +618,6 @@ impl ReducedSystem {
         let mut used = 0;
         let mut result = None;
         while result.is_none() {
-            if done.iter().all(|d| *d) {
-                result = Some(Some(used));
-                break;
-            }
             if used == MAX_CG_ITERATIONS {
                 result = Some(None);
                 break;
@@ -650,6 +650,11 @@ impl ReducedSystem {
                 }
             }
             if result.is_some() {
+                break;
+            }
+            if done.iter().all(|d| *d) {
+                // converged: no preconditioner solve for a next direction
+                result = Some(Some(used));
                 break;
             }
             z.copy_from_slice(&r);
