@@ -41,6 +41,16 @@ impl Cell {
         matches!(self, Cell::Quad(_))
     }
 
+    /// Calls `f(corner, next, previous)` for each corner, counter-clockwise
+    /// (the node counts are constants in each arm, so no division is left).
+    #[inline]
+    pub fn for_each_corner(&self, mut f: impl FnMut(usize, usize, usize)) {
+        match self {
+            Cell::Tri(n) => (0..3).for_each(|i| f(n[i], n[(i + 1) % 3], n[(i + 2) % 3])),
+            Cell::Quad(n) => (0..4).for_each(|i| f(n[i], n[(i + 1) % 4], n[(i + 3) % 4])),
+        }
+    }
+
     fn reversed(&self) -> Cell {
         match *self {
             Cell::Tri([a, b, c]) => Cell::Tri([a, c, b]),
@@ -124,9 +134,9 @@ pub fn signed_area(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> f64 {
 /// its own signed area; for a quad it catches both inverted and non-convex cells.
 #[inline]
 pub fn is_folded(uv: &[[f64; 2]], cell: &Cell) -> bool {
-    let n = cell.nodes();
-    let k = n.len();
-    (0..k).any(|i| signed_area(uv[n[i]], uv[n[(i + 1) % k]], uv[n[(i + k - 1) % k]]) <= 0.0)
+    let mut folded = false;
+    cell.for_each_corner(|p, q, r| folded |= signed_area(uv[p], uv[q], uv[r]) <= 0.0);
+    folded
 }
 
 /// How thin a cell may become before it counts as degenerate: twice the area
@@ -147,15 +157,13 @@ pub const DEGENERATE_RATIO: f64 = 1e-8;
 /// [`super::target_metric::diffusion`] gives up, for every quadratic
 /// target-metric term I + c ∇f∇fᵀ of condition number below 2.5e7.
 pub fn is_degenerate(uv: &[[f64; 2]], cell: &Cell) -> bool {
-    let n = cell.nodes();
-    let k = n.len();
     let mut min_cross = f64::INFINITY;
     let mut max_edge_sq: f64 = 0.0;
-    for i in 0..k {
-        let (p, q, r) = (uv[n[i]], uv[n[(i + 1) % k]], uv[n[(i + k - 1) % k]]);
+    cell.for_each_corner(|p, q, r| {
+        let (p, q, r) = (uv[p], uv[q], uv[r]);
         min_cross = min_cross.min(2.0 * signed_area(p, q, r));
         max_edge_sq = max_edge_sq.max((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2));
-    }
+    });
     min_cross <= DEGENERATE_RATIO * max_edge_sq
 }
 

@@ -155,19 +155,30 @@ pub struct IterationRecord {
 /// Degenerate, not only folded: at a large λ² a step may shrink a cell by
 /// orders of magnitude while its corner triangles stay positive, and the next
 /// assembly cannot integrate a cell that thin.
+///
+/// Unless a node is outside the domain, `now_degenerate` receives every
+/// cell's state at `next`: the flags of the next iteration when `next` is
+/// taken, so the cells are not examined twice.
 fn creates_fold(
     mesh: &Mesh,
     was_degenerate: &[bool],
     next: &[[f64; 2]],
     surface: &dyn Surface,
+    now_degenerate: &mut [bool],
 ) -> bool {
     let d = surface.domain();
-    next.par_iter().any(|p| !d.contains(*p))
-        || mesh
-            .cells
-            .par_iter()
-            .zip(was_degenerate)
-            .any(|(c, &was)| !was && is_degenerate(next, c))
+    if next.par_iter().any(|p| !d.contains(*p)) {
+        return true;
+    }
+    now_degenerate
+        .par_iter_mut()
+        .zip(mesh.cells.par_iter().zip(was_degenerate))
+        .with_min_len(1024)
+        .map(|(now, (c, &was))| {
+            *now = is_degenerate(next, c);
+            *now && !was
+        })
+        .reduce(|| false, |a, b| a | b)
 }
 
 /// What one Picard iteration did.
@@ -208,6 +219,8 @@ pub struct Stepper<'a> {
     reference: Vec<[f64; 2]>,
     xyz: Vec<[f64; 3]>,
     degenerate: Vec<bool>,
+    /// The cells' states at a candidate iterate (see [`creates_fold`]).
+    candidate_degenerate: Vec<bool>,
     /// Wall-clock seconds by phase so far.
     pub phases: PhaseSeconds,
     clock: Instant,
@@ -273,7 +286,7 @@ impl<'a> Stepper<'a> {
         let cur = mesh.uv.clone();
         let xyz = quality::positions(surface, &cur);
         let (initial, _) = quality::evaluate(&mesh.cells, &cur, &xyz);
-        let degenerate = mesh
+        let degenerate: Vec<bool> = mesh
             .cells
             .par_iter()
             .map(|c| is_degenerate(&cur, c))
@@ -296,6 +309,7 @@ impl<'a> Stepper<'a> {
             reference: Vec::with_capacity(cur.len()),
             cur,
             xyz,
+            candidate_degenerate: vec![false; degenerate.len()],
             degenerate,
             phases: PhaseSeconds {
                 setup: start.elapsed().as_secs_f64(),
@@ -392,7 +406,13 @@ impl<'a> Stepper<'a> {
         }
         // fold safety: halve the step until no new fold appears
         let mut step = 1.0;
-        if creates_fold(mesh, &self.degenerate, &self.next, surface) {
+        if creates_fold(
+            mesh,
+            &self.degenerate,
+            &self.next,
+            surface,
+            &mut self.candidate_degenerate,
+        ) {
             let mut ok = false;
             self.trial.resize(self.next.len(), [0.0; 2]);
             for _ in 0..MAX_HALVINGS {
@@ -403,7 +423,13 @@ impl<'a> Stepper<'a> {
                     .for_each(|(t, (c, n))| {
                         *t = [c[0] + step * (n[0] - c[0]), c[1] + step * (n[1] - c[1])];
                     });
-                if !creates_fold(mesh, &self.degenerate, &self.trial, surface) {
+                if !creates_fold(
+                    mesh,
+                    &self.degenerate,
+                    &self.trial,
+                    surface,
+                    &mut self.candidate_degenerate,
+                ) {
                     ok = true;
                     break;
                 }
@@ -424,11 +450,7 @@ impl<'a> Stepper<'a> {
             })
             .reduce(|| 0.0, f64::max);
         std::mem::swap(&mut self.cur, &mut self.next);
-        let cur = &self.cur;
-        self.degenerate
-            .par_iter_mut()
-            .zip(&mesh.cells)
-            .for_each(|(f, c)| *f = is_degenerate(cur, c));
+        std::mem::swap(&mut self.degenerate, &mut self.candidate_degenerate);
         self.lap(|p| &mut p.fold_guard);
         quality::positions_into(surface, &self.cur, &mut self.xyz);
         let (mean, nfolded) = quality::mean_deviation(&mesh.cells, &self.cur, &self.xyz);

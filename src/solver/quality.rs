@@ -111,35 +111,28 @@ struct Corners {
 }
 
 fn corners(cell: &Cell, xyz: &[[f64; 3]]) -> Corners {
-    let n = cell.nodes();
-    let k = n.len();
     let ideal = ideal_angle_deg(cell);
     let mut c = Corners {
         min_angle: f64::INFINITY,
         max_angle: f64::NEG_INFINITY,
         ..Default::default()
     };
-    for i in 0..k {
-        let (p, q, r) = (n[i], n[(i + 1) % k], n[(i + k - 1) % k]);
-        match corner_angle_deg(xyz[p], xyz[q], xyz[r]) {
-            Some(a) => {
-                let d = (a - ideal).abs();
-                c.sum += d;
-                c.count += 1;
-                c.min_angle = c.min_angle.min(a);
-                c.max_angle = c.max_angle.max(a);
-                c.max_dev = c.max_dev.max(d);
-            }
-            None => c.degenerate += 1,
+    cell.for_each_corner(|p, q, r| match corner_angle_deg(xyz[p], xyz[q], xyz[r]) {
+        Some(a) => {
+            let d = (a - ideal).abs();
+            c.sum += d;
+            c.count += 1;
+            c.min_angle = c.min_angle.min(a);
+            c.max_angle = c.max_angle.max(a);
+            c.max_dev = c.max_dev.max(d);
         }
-    }
+        None => c.degenerate += 1,
+    });
     c
 }
 
 /// Full quality of one cell.
 pub fn cell_quality(cell: &Cell, uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> CellQuality {
-    let n = cell.nodes();
-    let k = n.len();
     let c = corners(cell, xyz);
     let mut longest: f64 = 0.0;
     let mut shortest = f64::INFINITY;
@@ -150,8 +143,7 @@ pub fn cell_quality(cell: &Cell, uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> CellQuali
     } else {
         1.0 / 60f64.to_radians().sin()
     };
-    for i in 0..k {
-        let (p, q, r) = (n[i], n[(i + 1) % k], n[(i + k - 1) % k]);
+    cell.for_each_corner(|p, q, r| {
         let len = norm(sub(xyz[q], xyz[p]));
         longest = longest.max(len);
         shortest = shortest.min(len);
@@ -161,7 +153,7 @@ pub fn cell_quality(cell: &Cell, uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> CellQuali
         }
         let s = corner_angle_deg(xyz[p], xyz[q], xyz[r]).map_or(0.0, |a| a.to_radians().sin());
         sj = sj.min(area.signum() * s * tri_scale);
-    }
+    });
     let count = c.count.max(1) as f64;
     CellQuality {
         mean_deviation_deg: c.sum / count,
