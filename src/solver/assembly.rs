@@ -182,7 +182,8 @@ fn integrate<const K: usize>(
                 });
             }
         };
-        let [a11, a12, a22] = d.tensor;
+        // the upper triangle of w ∇φ_m · A ∇φ_n; K is symmetric (mirrored below)
+        let [a11, a12, a22] = d.tensor.map(|a| q.w * a);
         let mut flux = [[0.0; 2]; K];
         for n in 0..K {
             let g = q.dphi[n];
@@ -190,8 +191,8 @@ fn integrate<const K: usize>(
         }
         for m in 0..K {
             let g = q.dphi[m];
-            for n in 0..K {
-                e.k[m][n] += q.w * (g[0] * flux[n][0] + g[1] * flux[n][1]);
+            for n in m..K {
+                e.k[m][n] += g[0] * flux[n][0] + g[1] * flux[n][1];
             }
         }
         if p.driving {
@@ -208,6 +209,11 @@ fn integrate<const K: usize>(
                 e.f[0][m] += s * fg[0];
                 e.f[1][m] += s * fg[1];
             }
+        }
+    }
+    for m in 1..K {
+        for n in 0..m {
+            e.k[m][n] = e.k[n][m];
         }
     }
     Ok(e)
