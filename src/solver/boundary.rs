@@ -160,8 +160,8 @@ impl Constraints {
 pub const MAX_CG_ITERATIONS: usize = 40;
 /// Relative residual ‖r‖ ≤ CG_RTOL ‖b‖ ends the CG iteration (direct path).
 ///
-/// As for [`MG_RTOL`], CG works on the Picard update alone (warm start from
-/// the current nodes). Measured against 1e-13 on the corkscrew, 101 × 51,
+/// As for [`MG_RTOL`], CG works on the Picard update alone (warm start near
+/// the solution). Measured against 1e-13 on the corkscrew, 101 × 51,
 /// λ² = 0.002, 400 iterations: 4.2 instead of 4.6 CG iterations a solve and
 /// 10 instead of 37 refactorisations (linear phase 1.10 s against 1.36 s),
 /// and the final mean deviation differs by 7e-7 degrees.
@@ -174,9 +174,10 @@ pub const DIRECT_MAX_UNKNOWNS: usize = 30_000;
 /// Relative residual ‖r‖ ≤ MG_RTOL ‖b‖ ends multigrid-preconditioned CG.
 ///
 /// The solve need only be accurate relative to the Picard update: each
-/// iteration starts from the current nodes, so CG works on the update alone
-/// (the warm start's residual is about 2e-7 of ‖b‖ at 10⁶ nodes on the table
-/// surface, so CG reduces it by some 2000×). Measured effect: the iterates
+/// iteration starts near the solution, so CG works on the update alone
+/// (from the current nodes the residual was about 2e-7 of ‖b‖ at 10⁶ nodes
+/// on the table surface, so CG reduced it by some 2000×; the extrapolated
+/// start of [`super::picard::Stepper::solve_linear`] leaves less to do). Measured effect: the iterates
 /// agree with Cholesky's to 1e-8 in (u, v) (test
 /// `multigrid_agrees_with_cholesky_and_ignores_thread_count`) and the final
 /// mean deviation after 5 iterations at 10⁶ nodes to 3e-8 degrees. A mesh
@@ -390,14 +391,15 @@ enum Upkeep {
 /// **Direct** (small systems): K changes little from one Picard iteration to
 /// the next, so the Cholesky factor of an earlier K is an excellent
 /// preconditioner for the current one: each solve runs conjugate gradients on
-/// the current K, warm-started from the current nodes and preconditioned by
+/// the current K, warm-started from the caller's start (the extrapolated
+/// iterate of [`super::picard::Stepper::solve_linear`]) and preconditioned by
 /// the last factor, and refactorises only when CG needs many iterations (see
 /// [`refactorise_next`]) or fails to converge in [`MAX_CG_ITERATIONS`]
 /// (then it solves directly). The first solve is always a direct one. The
 /// residual is driven to [`CG_RTOL`] relative to the right-hand side.
 ///
-/// **Multigrid** (large systems): CG on the current K, warm-started from the
-/// current nodes, preconditioned by one V-cycle of [`super::amg`], to
+/// **Multigrid** (large systems): CG on the current K, warm-started the same
+/// way, preconditioned by one V-cycle of [`super::amg`], to
 /// [`MG_RTOL`]. The hierarchy is set up on the first solve and kept; when a
 /// solve needs clearly more iterations than the first one after the last
 /// setup (more than baseline + max(2, baseline/2)), the next solve first
