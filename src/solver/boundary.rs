@@ -694,24 +694,7 @@ impl ReducedSystem {
         if m == 0 {
             return Ok(());
         }
-        self.refill_matrix(asm, fixed);
-        let (node_start, nodes) = (&self.node_start, &self.nodes);
-        for (k, &c) in self.coords.iter().enumerate() {
-            let rhs = &mut self.rhs[k * m..(k + 1) * m];
-            rhs.par_iter_mut().enumerate().for_each(|(ii, r)| {
-                let mut b = 0.0;
-                for &i in &nodes[node_start[ii]..node_start[ii + 1]] {
-                    b -= lambda2 * asm.driving(c, i);
-                    for s in asm.row_start[i]..asm.row_start[i + 1] {
-                        let j = asm.col[s] as usize;
-                        if fixed[j] {
-                            b -= asm.value(s) * uv[j][c];
-                        }
-                    }
-                }
-                *r = b;
-            });
-        }
+        self.refill(asm, fixed, lambda2, uv);
         let columns = self.coords.len();
         let mut x = vec![0.0; m * columns];
         for (k, &c) in self.coords.iter().enumerate() {
@@ -734,48 +717,94 @@ impl ReducedSystem {
         Ok(())
     }
 
-    /// Copies K_ff's entries from the assembly into `matrix`.
-    fn refill_matrix(&mut self, asm: &Assembly, fixed: &[bool]) {
+    /// Copies K_ff's entries from the assembly into `matrix` and forms the
+    /// right-hand sides −λ² f_f − K_fd a_d of every coordinate. With
+    /// [`Refill::Rows`] both come from one pass over K's rows (a row's free
+    /// entries go to the matrix, its fixed ones into the right-hand sides).
+    fn refill(&mut self, asm: &Assembly, fixed: &[bool], lambda2: f64, uv: &[[f64; 2]]) {
         let matrix = &mut self.matrix;
+        let (coords, nodes, node_start) = (&self.coords, &self.nodes, &self.node_start);
+        let m = matrix.rows;
         match &self.refill {
             Refill::Rows => {
-                // blocks of rows, each writing its own part of the values
-                let mut blocks = Vec::with_capacity(matrix.rows / ROWS_PER_BLOCK + 1);
+                // blocks of rows, each writing its own part of the values and
+                // of every right-hand side column
+                let mut columns: Vec<&mut [f64]> = self.rhs.chunks_exact_mut(m).collect();
+                let mut blocks = Vec::with_capacity(m / ROWS_PER_BLOCK + 1);
                 let mut rest = &mut matrix.val[..];
-                for r0 in (0..matrix.rows).step_by(ROWS_PER_BLOCK) {
-                    let r1 = (r0 + ROWS_PER_BLOCK).min(matrix.rows);
-                    let (block, tail) = rest.split_at_mut(matrix.ptr[r1] - matrix.ptr[r0]);
-                    blocks.push((r0..r1, block));
+                for r0 in (0..m).step_by(ROWS_PER_BLOCK) {
+                    let r1 = (r0 + ROWS_PER_BLOCK).min(m);
+                    let (block, tail) =
+                        std::mem::take(&mut rest).split_at_mut(matrix.ptr[r1] - matrix.ptr[r0]);
                     rest = tail;
+                    let rhs: Vec<&mut [f64]> = columns
+                        .iter_mut()
+                        .map(|col| {
+                            let (head, tail) = std::mem::take(col).split_at_mut(r1 - r0);
+                            *col = tail;
+                            head
+                        })
+                        .collect();
+                    blocks.push((r0..r1, block, rhs));
                 }
-                let (ptr, nodes) = (&matrix.ptr, &self.nodes);
-                blocks.into_par_iter().for_each(|(rows, block)| {
+                let ptr = &matrix.ptr;
+                blocks.into_par_iter().for_each(|(rows, block, mut rhs)| {
                     let mut out = block.iter_mut();
-                    for ii in rows {
+                    for (local, ii) in rows.enumerate() {
                         let i = nodes[ii];
+                        let mut b = [0.0; 2];
+                        for (k, &c) in coords.iter().enumerate() {
+                            b[k] -= lambda2 * asm.driving(c, i);
+                        }
                         let mut written = 0;
                         for s in asm.row_start[i]..asm.row_start[i + 1] {
-                            if !fixed[asm.col[s] as usize] {
-                                *out.next().expect("a reduced row as long as K's free part") =
-                                    asm.value(s);
+                            let j = asm.col[s] as usize;
+                            let v = asm.value(s);
+                            if fixed[j] {
+                                for (k, &c) in coords.iter().enumerate() {
+                                    b[k] -= v * uv[j][c];
+                                }
+                            } else {
+                                *out.next().expect("a reduced row as long as K's free part") = v;
                                 written += 1;
                             }
                         }
                         assert_eq!(written, ptr[ii + 1] - ptr[ii], "reduced row {ii} changed");
+                        for (k, col) in rhs.iter_mut().enumerate() {
+                            col[local] = b[k];
+                        }
                     }
                 });
             }
-            Refill::Summed { start, slots } => matrix
-                .val
-                .par_iter_mut()
-                .enumerate()
-                .with_min_len(4096)
-                .for_each(|(e, v)| {
-                    *v = slots[start[e] as usize..start[e + 1] as usize]
-                        .iter()
-                        .map(|&s| asm.value(s as usize))
-                        .sum()
-                }),
+            Refill::Summed { start, slots } => {
+                matrix
+                    .val
+                    .par_iter_mut()
+                    .enumerate()
+                    .with_min_len(4096)
+                    .for_each(|(e, v)| {
+                        *v = slots[start[e] as usize..start[e + 1] as usize]
+                            .iter()
+                            .map(|&s| asm.value(s as usize))
+                            .sum()
+                    });
+                for (k, &c) in coords.iter().enumerate() {
+                    let rhs = &mut self.rhs[k * m..(k + 1) * m];
+                    rhs.par_iter_mut().enumerate().for_each(|(ii, r)| {
+                        let mut b = 0.0;
+                        for &i in &nodes[node_start[ii]..node_start[ii + 1]] {
+                            b -= lambda2 * asm.driving(c, i);
+                            for s in asm.row_start[i]..asm.row_start[i + 1] {
+                                let j = asm.col[s] as usize;
+                                if fixed[j] {
+                                    b -= asm.value(s) * uv[j][c];
+                                }
+                            }
+                        }
+                        *r = b;
+                    });
+                }
+            }
         }
     }
 
@@ -951,9 +980,10 @@ mod tests {
 
     /// Every reduced matrix, refilled by rows (a plain surface) or by summed
     /// slots (the cylinder's periodic seam), is K on its free nodes with a
-    /// seam pair's rows and columns added.
+    /// seam pair's rows and columns added, and its right-hand side is
+    /// −λ² f − K_fd a_d on the free nodes.
     #[test]
-    fn reduced_matrices_are_k_on_the_free_nodes() {
+    fn reduced_systems_are_k_on_the_free_nodes_and_the_fixed_part_on_the_right() {
         for surface in [Builtin::Table, Builtin::Cylinder] {
             let mesh = generate::structured(&surface.domain(), 7, 6).unwrap();
             let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
@@ -986,8 +1016,28 @@ mod tests {
                 )
                 .unwrap();
                 pairs += sys.nodes.len() - sys.unknowns();
-                sys.refill_matrix(&asm, fixed);
+                let lambda2 = 0.7;
+                sys.refill(&asm, fixed, lambda2, &mesh.uv);
                 let k = |i: usize, j: usize| asm.slot(i, j).map_or(0.0, |s| asm.value(s));
+                for ii in 0..sys.unknowns() {
+                    // −λ² f_f − K_fd a_d, summed over a seam pair's nodes
+                    let want: f64 = sys
+                        .nodes_of(ii)
+                        .iter()
+                        .map(|&i| {
+                            -lambda2 * asm.driving(c, i)
+                                - (0..mesh.uv.len())
+                                    .filter(|&j| fixed[j])
+                                    .map(|j| k(i, j) * mesh.uv[j][c])
+                                    .sum::<f64>()
+                        })
+                        .sum();
+                    let got = sys.rhs[ii];
+                    assert!(
+                        (got - want).abs() <= 1e-12 * want.abs().max(1.0),
+                        "{surface:?} coordinate {c}: right-hand side {ii} {got} against {want}"
+                    );
+                }
                 for ii in 0..sys.unknowns() {
                     for jj in 0..sys.unknowns() {
                         let want: f64 = sys
