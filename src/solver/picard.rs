@@ -375,7 +375,11 @@ impl<'a> Stepper<'a> {
             .zip(self.cur.par_iter().zip(&self.steps))
             .with_min_len(4096)
             .for_each(|(n, (c, [s, t]))| {
-                *n = std::array::from_fn(|i| c[i] + (2.0 * s[i] as f64 - t[i] as f64));
+                *n = std::array::from_fn(|i| {
+                    // not c + 0, which would turn a −0 coordinate into +0
+                    let d = 2.0 * s[i] as f64 - t[i] as f64;
+                    if d == 0.0 { c[i] } else { c[i] + d }
+                });
             });
         for sys in &mut self.systems {
             let fixed = &self.constraints.fixed[sys.coords[0]];
@@ -739,7 +743,11 @@ mod tests {
     #[test]
     fn sliding_nodes_stay_on_their_edges() {
         let d = Builtin::Corkscrew.domain();
-        let mesh = generate::structured(&d, 21, 11).unwrap();
+        let mut mesh = generate::structured(&d, 21, 11).unwrap();
+        // the edge u = 0 written as −0: fixed coordinates come back bit for bit
+        for p in mesh.uv.iter_mut().filter(|p| p[0] == 0.0) {
+            p[0] = -0.0;
+        }
         let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, 60);
         let a = adapt(
             &mesh,
@@ -752,13 +760,14 @@ mod tests {
         let mut slid = 0;
         for (x, y) in mesh.uv.iter().zip(&a.mesh.uv) {
             let e = d.edges_of(*x);
+            let same = |c: usize| x[c].to_bits() == y[c].to_bits();
             if e.count() == 2 {
-                assert_eq!(x, y, "corner moved");
+                assert!(same(0) && same(1), "corner moved: {x:?} -> {y:?}");
             } else if e.on_v_edge() {
-                assert_eq!(x[1], y[1]);
+                assert!(same(1), "{x:?} -> {y:?}");
                 slid += (x[0] != y[0]) as usize;
             } else if e.on_u_edge() {
-                assert_eq!(x[0], y[0]);
+                assert!(same(0), "{x:?} -> {y:?}");
             }
         }
         assert!(slid > 0, "nodes on v = ±π/2 must slide in u");
