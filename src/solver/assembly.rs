@@ -130,6 +130,21 @@ struct Rules {
     tri: Vec<Point<3>>,
 }
 
+/// J = ∂(u, v)/∂(ξ, η) of the element with `vertices` at a quadrature
+/// point with shape gradients `dphi`: `J[i][α] = Σ_n u^i_n ∂φ_n/∂ξ^α`.
+#[inline]
+fn jacobian<const K: usize>(vertices: &[[f64; 2]; K], dphi: &[[f64; 2]; K]) -> [[f64; 2]; 2] {
+    let mut jac = [[0.0; 2]; 2];
+    for n in 0..K {
+        for i in 0..2 {
+            for a in 0..2 {
+                jac[i][a] += vertices[n][i] * dphi[n][a];
+            }
+        }
+    }
+    jac
+}
+
 /// Integrates one element. `cur` are the element's current vertices (they
 /// place the quadrature points on the surface), `reference` the vertices of
 /// its reference element. If the reference element is degenerate at a point,
@@ -145,13 +160,10 @@ fn integrate<const K: usize>(
     let mut e = Element::default();
     let quadratic_metric = p.metric.is_quadratic();
     for q in rule {
-        let mut jac = [[0.0; 2]; 2];
+        let jac = jacobian(reference, &q.dphi);
         let mut pos = [0.0; 2];
         for n in 0..K {
             for i in 0..2 {
-                for a in 0..2 {
-                    jac[i][a] += reference[n][i] * q.dphi[n][a];
-                }
                 pos[i] += q.phi[n] * cur[n][i];
             }
         }
@@ -161,20 +173,11 @@ fn integrate<const K: usize>(
         let quadratic = jet.as_ref().map(|j| (p.c, height_gradient(j)));
         let d: Diffusion = match diffusion(jac, quadratic) {
             Ok(d) => d,
-            Err(TargetError::Degenerate { .. }) => {
-                let mut jac_cur = [[0.0; 2]; 2];
-                for n in 0..K {
-                    for i in 0..2 {
-                        for a in 0..2 {
-                            jac_cur[i][a] += cur[n][i] * q.dphi[n][a];
-                        }
-                    }
-                }
-                diffusion(jac_cur, quadratic).map_err(|source| AssemblyError::Target {
+            Err(TargetError::Degenerate { .. }) => diffusion(jacobian(cur, &q.dphi), quadratic)
+                .map_err(|source| AssemblyError::Target {
                     cell: usize::MAX,
                     source,
-                })?
-            }
+                })?,
             Err(source) => {
                 return Err(AssemblyError::Target {
                     cell: usize::MAX,

@@ -229,19 +229,14 @@ pub fn evaluate(
             chunk
                 .iter()
                 .map(|cell| {
-                    let n = cell.nodes();
-                    let k = n.len();
                     let ideal = ideal_angle_deg(cell);
-                    (0..k)
-                        .filter_map(|i| {
-                            corner_angle_deg(
-                                xyz[n[i]],
-                                xyz[n[(i + 1) % k]],
-                                xyz[n[(i + k - 1) % k]],
-                            )
-                        })
-                        .map(|a| ((a - ideal).abs() - mean).powi(2))
-                        .sum::<f64>()
+                    let mut squares = 0.0;
+                    cell.for_each_corner(|p, q, r| {
+                        if let Some(a) = corner_angle_deg(xyz[p], xyz[q], xyz[r]) {
+                            squares += ((a - ideal).abs() - mean).powi(2);
+                        }
+                    });
+                    squares
                 })
                 .sum::<f64>()
         })
