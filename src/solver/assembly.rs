@@ -47,56 +47,69 @@ struct Point<const K: usize> {
 }
 
 /// Bilinear shape functions on [−1, 1]², nodes counter-clockwise from (−1, −1).
-fn quad_point(xi: f64, eta: f64, w: f64) -> Point<4> {
+const fn quad_point(xi: f64, eta: f64, w: f64) -> Point<4> {
     let s = [(-1.0, -1.0), (1.0, -1.0), (1.0, 1.0), (-1.0, 1.0)];
     let mut p = Point {
         w,
         phi: [0.0; 4],
         dphi: [[0.0; 2]; 4],
     };
-    for (k, &(a, b)) in s.iter().enumerate() {
+    let mut k = 0;
+    while k < 4 {
+        let (a, b) = s[k];
         p.phi[k] = 0.25 * (1.0 + a * xi) * (1.0 + b * eta);
         p.dphi[k] = [0.25 * a * (1.0 + b * eta), 0.25 * b * (1.0 + a * xi)];
+        k += 1;
     }
     p
 }
 
-fn quad_rule(q: Quadrature) -> Vec<Point<4>> {
-    let (x, w): (Vec<f64>, Vec<f64>) = match q {
-        Quadrature::Gauss2 => {
-            let a = 1.0 / 3f64.sqrt();
-            (vec![-a, a], vec![1.0, 1.0])
+/// The tensor product of a 1-D Gauss rule (abscissae `x`, weights `w`).
+const fn tensor_rule<const N: usize, const P: usize>(x: [f64; N], w: [f64; N]) -> [Point<4>; P] {
+    assert!(P == N * N);
+    let mut pts = [quad_point(0.0, 0.0, 0.0); P];
+    let mut i = 0;
+    while i < N {
+        let mut j = 0;
+        while j < N {
+            pts[i * N + j] = quad_point(x[i], x[j], w[i] * w[j]);
+            j += 1;
         }
-        Quadrature::Gauss3 => {
-            let a = (3.0f64 / 5.0).sqrt();
-            (vec![-a, 0.0, a], vec![5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0])
-        }
-    };
-    let mut pts = vec![];
-    for (i, &xi) in x.iter().enumerate() {
-        for (j, &eta) in x.iter().enumerate() {
-            pts.push(quad_point(xi, eta, w[i] * w[j]));
-        }
+        i += 1;
     }
     pts
 }
 
+/// 1/√3, the abscissa of the 2-point Gauss rule (checked in the tests).
+const GAUSS2_X: f64 = 0.577_350_269_189_625_8;
+/// √(3/5), the outer abscissa of the 3-point Gauss rule.
+const GAUSS3_X: f64 = 0.774_596_669_241_483_4;
+
+/// 2 × 2 Gauss points on [−1, 1]². The rules are constants so that, with
+/// the element loop unrolled over them, the shape values fold into the code.
+const QUAD_GAUSS2: [Point<4>; 4] = tensor_rule([-GAUSS2_X, GAUSS2_X], [1.0, 1.0]);
+/// 3 × 3 Gauss points on [−1, 1]².
+const QUAD_GAUSS3: [Point<4>; 9] = tensor_rule(
+    [-GAUSS3_X, 0.0, GAUSS3_X],
+    [5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0],
+);
+
 /// Linear shape functions on the unit triangle (0,0), (1,0), (0,1), with the
 /// 3-point interior rule of degree 2 (weights 1/6).
-fn tri_rule() -> Vec<Point<3>> {
+const TRI_RULE: [Point<3>; 3] = {
+    const fn point(xi: f64, eta: f64) -> Point<3> {
+        Point {
+            w: 1.0 / 6.0,
+            phi: [1.0 - xi - eta, xi, eta],
+            dphi: [[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]],
+        }
+    }
     [
-        (1.0 / 6.0, 1.0 / 6.0),
-        (2.0 / 3.0, 1.0 / 6.0),
-        (1.0 / 6.0, 2.0 / 3.0),
+        point(1.0 / 6.0, 1.0 / 6.0),
+        point(2.0 / 3.0, 1.0 / 6.0),
+        point(1.0 / 6.0, 2.0 / 3.0),
     ]
-    .iter()
-    .map(|&(xi, eta)| Point {
-        w: 1.0 / 6.0,
-        phi: [1.0 - xi - eta, xi, eta],
-        dphi: [[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]],
-    })
-    .collect()
-}
+};
 
 /// What fails inside the assembly, with the cell it failed in.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -125,11 +138,6 @@ pub struct Element {
     pub f: [[f64; 4]; 2],
 }
 
-struct Rules {
-    quad: Vec<Point<4>>,
-    tri: Vec<Point<3>>,
-}
-
 /// J = ∂(u, v)/∂(ξ, η) of the element with `vertices` at a quadrature
 /// point with shape gradients `dphi`: `J[i][α] = Σ_n u^i_n ∂φ_n/∂ξ^α`.
 #[inline]
@@ -150,8 +158,9 @@ fn jacobian<const K: usize>(vertices: &[[f64; 2]; K], dphi: &[[f64; 2]; K]) -> [
 /// its reference element. If the reference element is degenerate at a point,
 /// the element's own vertices are used instead (documented fallback of the
 /// coarse-grained metric); if those are degenerate too, the cell is reported.
-fn integrate<const K: usize>(
-    rule: &[Point<K>],
+#[inline]
+fn integrate<const K: usize, const P: usize>(
+    rule: &[Point<K>; P],
     cur: &[[f64; 2]; K],
     reference: &[[f64; 2]; K],
     surface: &dyn Surface,
@@ -244,7 +253,7 @@ pub struct Assembly {
     rhs: [Vec<AtomicU64>; 2],
     slots: Vec<u32>,
     colours: Vec<Vec<usize>>,
-    rules: Rules,
+    quadrature: Quadrature,
 }
 
 impl std::fmt::Debug for Assembly {
@@ -338,10 +347,7 @@ impl Assembly {
             col,
             slots,
             colours,
-            rules: Rules {
-                quad: quad_rule(quadrature),
-                tri: tri_rule(),
-            },
+            quadrature,
         }
     }
 
@@ -371,16 +377,23 @@ impl Assembly {
             colour.par_iter().try_for_each(|&ci| {
                 let cell = &cells[ci];
                 let nodes = cell.nodes();
-                let e = match cell {
-                    Cell::Quad(_) => integrate::<4>(
-                        &this.rules.quad,
+                let e = match (cell, this.quadrature) {
+                    (Cell::Quad(_), Quadrature::Gauss2) => integrate(
+                        &QUAD_GAUSS2,
                         &gather(uv, nodes),
                         &gather(reference, nodes),
                         surface,
                         params,
                     ),
-                    Cell::Tri(_) => integrate::<3>(
-                        &this.rules.tri,
+                    (Cell::Quad(_), Quadrature::Gauss3) => integrate(
+                        &QUAD_GAUSS3,
+                        &gather(uv, nodes),
+                        &gather(reference, nodes),
+                        surface,
+                        params,
+                    ),
+                    (Cell::Tri(_), _) => integrate(
+                        &TRI_RULE,
                         &gather(uv, nodes),
                         &gather(reference, nodes),
                         surface,
@@ -514,12 +527,48 @@ mod tests {
     }
 
     #[test]
+    fn quadrature_rules_integrate_polynomials_exactly() {
+        assert_eq!(GAUSS2_X, 1.0 / 3f64.sqrt());
+        assert_eq!(GAUSS3_X, (3.0f64 / 5.0).sqrt());
+        // ∫∫ ξ^a η^b over [−1, 1]²: 4 / ((a + 1)(b + 1)) for even a, b
+        let square = |a: i32, b: i32| 4.0 / f64::from((a + 1) * (b + 1));
+        let quad = |rule: &[Point<4>], a: i32, b: i32| -> f64 {
+            rule.iter()
+                .map(|q| {
+                    // the point's (ξ, η) from its bilinear shape values
+                    let xi = q.phi[1] + q.phi[2] - q.phi[0] - q.phi[3];
+                    let eta = q.phi[2] + q.phi[3] - q.phi[0] - q.phi[1];
+                    q.w * xi.powi(a) * eta.powi(b)
+                })
+                .sum()
+        };
+        for (a, b) in [(0, 0), (2, 0), (0, 2), (2, 2)] {
+            assert!((quad(&QUAD_GAUSS2, a, b) - square(a, b)).abs() < 1e-14);
+        }
+        for (a, b) in [(0, 0), (4, 0), (2, 4), (4, 4)] {
+            assert!((quad(&QUAD_GAUSS3, a, b) - square(a, b)).abs() < 1e-14);
+        }
+        // the triangle rule: area 1/2, ∫ ξ² = ∫ ξη · 2 = 1/12 on the unit triangle
+        let tri = |f: &dyn Fn(f64, f64) -> f64| -> f64 {
+            TRI_RULE.iter().map(|q| q.w * f(q.phi[1], q.phi[2])).sum()
+        };
+        assert!((tri(&|_, _| 1.0) - 0.5).abs() < 1e-15);
+        assert!((tri(&|x, _| x * x) - 1.0 / 12.0).abs() < 1e-15);
+        assert!((tri(&|x, y| 2.0 * x * y) - 1.0 / 12.0).abs() < 1e-15);
+        // shape gradients sum to zero (a constant field has no gradient)
+        for q in QUAD_GAUSS2.iter().chain(&QUAD_GAUSS3) {
+            assert!((q.phi.iter().sum::<f64>() - 1.0).abs() < 1e-15);
+            assert!(q.dphi.iter().map(|d| d[0]).sum::<f64>().abs() < 1e-15);
+        }
+    }
+
+    #[test]
     fn unit_square_quad_stiffness_is_the_laplacian() {
         // the classic bilinear Laplacian element on a square: diagonal 2/3,
         // edge neighbours −1/6, opposite corner −1/3
         let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
-        let e = integrate::<4>(
-            &quad_rule(Quadrature::Gauss2),
+        let e = integrate(
+            &QUAD_GAUSS2,
             &sq,
             &sq,
             &Builtin::Plane,
@@ -540,8 +589,8 @@ mod tests {
     fn triangle_stiffness_is_cotangent_laplacian() {
         // right triangle (0,0), (1,0), (0,1): K = ½ [[2,−1,−1],[−1,1,0],[−1,0,1]]
         let t = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
-        let e = integrate::<3>(
-            &tri_rule(),
+        let e = integrate(
+            &TRI_RULE,
             &t,
             &t,
             &Builtin::Plane,
