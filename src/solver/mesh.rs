@@ -157,6 +157,21 @@ pub const DEGENERATE_RATIO: f64 = 1e-8;
 /// [`super::target_metric::diffusion`] gives up, for every quadratic
 /// target-metric term I + c ∇f∇fᵀ of condition number below 2.5e7.
 pub fn is_degenerate(uv: &[[f64; 2]], cell: &Cell) -> bool {
+    cell_state(uv, cell).degenerate
+}
+
+/// Whether a cell is folded ([`is_folded`]) and whether it is degenerate
+/// ([`is_degenerate`]), from one pass over its corners: folded is the
+/// smallest corner cross product at or below zero.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct CellState {
+    pub folded: bool,
+    pub degenerate: bool,
+}
+
+/// The [`CellState`] of `cell` at the positions `uv`.
+#[inline]
+pub fn cell_state(uv: &[[f64; 2]], cell: &Cell) -> CellState {
     let mut min_cross = f64::INFINITY;
     let mut max_edge_sq: f64 = 0.0;
     cell.for_each_corner(|p, q, r| {
@@ -164,7 +179,10 @@ pub fn is_degenerate(uv: &[[f64; 2]], cell: &Cell) -> bool {
         min_cross = min_cross.min(2.0 * signed_area(p, q, r));
         max_edge_sq = max_edge_sq.max((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2));
     });
-    min_cross <= DEGENERATE_RATIO * max_edge_sq
+    CellState {
+        folded: min_cross <= 0.0,
+        degenerate: min_cross <= DEGENERATE_RATIO * max_edge_sq,
+    }
 }
 
 /// Number of folded cells of `cells` at the positions `uv`.
@@ -558,6 +576,21 @@ mod tests {
         let mut folded = uv.clone();
         folded[2] = [0.2, 0.2];
         assert!(is_folded(&folded, &square) && is_degenerate(&folded, &square));
+        // one pass tells both
+        for (uv, c) in [
+            (&uv, &square),
+            (&uv, &sliver),
+            (&flat, &square),
+            (&folded, &square),
+        ] {
+            let s = cell_state(uv, c);
+            assert_eq!(
+                (s.folded, s.degenerate),
+                (is_folded(uv, c), is_degenerate(uv, c))
+            );
+        }
+        let clockwise = cell_state(&uv, &Cell::Tri([0, 2, 1]));
+        assert!(clockwise.folded && clockwise.degenerate);
         // the measure does not depend on the cell's size
         let tiny: Vec<[f64; 2]> = uv.iter().map(|p| [1e-6 * p[0], 1e-6 * p[1]]).collect();
         assert!(!is_degenerate(&tiny, &square) && is_degenerate(&tiny, &sliver));

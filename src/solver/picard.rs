@@ -41,7 +41,7 @@ use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
 use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem};
-use super::mesh::{Cell, Mesh, Topology, is_degenerate};
+use super::mesh::{Cell, CellState, Mesh, Topology, cell_state};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
 use super::target_metric::{Seams, reference_positions};
@@ -156,27 +156,26 @@ pub struct IterationRecord {
 /// orders of magnitude while its corner triangles stay positive, and the next
 /// assembly cannot integrate a cell that thin.
 ///
-/// Unless a node is outside the domain, `now_degenerate` receives every
-/// cell's state at `next`: the flags of the next iteration when `next` is
-/// taken, so the cells are not examined twice.
+/// Unless a node is outside the domain, `now` receives every cell's state at
+/// `next`: the flags of the next iteration when `next` is taken, and its
+/// folded-cell count, so the cells are not examined twice.
 fn creates_fold(
     mesh: &Mesh,
-    was_degenerate: &[bool],
+    was: &[CellState],
     next: &[[f64; 2]],
     surface: &dyn Surface,
-    now_degenerate: &mut [bool],
+    now: &mut [CellState],
 ) -> bool {
     let d = surface.domain();
     if next.par_iter().any(|p| !d.contains(*p)) {
         return true;
     }
-    now_degenerate
-        .par_iter_mut()
-        .zip(mesh.cells.par_iter().zip(was_degenerate))
+    now.par_iter_mut()
+        .zip(mesh.cells.par_iter().zip(was))
         .with_min_len(1024)
-        .map(|(now, (c, &was))| {
-            *now = is_degenerate(next, c);
-            *now && !was
+        .map(|(now, (c, was))| {
+            *now = cell_state(next, c);
+            now.degenerate && !was.degenerate
         })
         .reduce(|| false, |a, b| a | b)
 }
@@ -218,9 +217,9 @@ pub struct Stepper<'a> {
     trial: Vec<[f64; 2]>,
     reference: Vec<[f64; 2]>,
     xyz: Vec<[f64; 3]>,
-    degenerate: Vec<bool>,
+    degenerate: Vec<CellState>,
     /// The cells' states at a candidate iterate (see [`creates_fold`]).
-    candidate_degenerate: Vec<bool>,
+    candidate_degenerate: Vec<CellState>,
     /// Wall-clock seconds by phase so far.
     pub phases: PhaseSeconds,
     clock: Instant,
@@ -286,11 +285,8 @@ impl<'a> Stepper<'a> {
         let cur = mesh.uv.clone();
         let xyz = quality::positions(surface, &cur);
         let (initial, _) = quality::evaluate(&mesh.cells, &cur, &xyz);
-        let degenerate: Vec<bool> = mesh
-            .cells
-            .par_iter()
-            .map(|c| is_degenerate(&cur, c))
-            .collect();
+        let degenerate: Vec<CellState> =
+            mesh.cells.par_iter().map(|c| cell_state(&cur, c)).collect();
         Ok(Stepper {
             mesh,
             surface,
@@ -309,7 +305,7 @@ impl<'a> Stepper<'a> {
             reference: Vec::with_capacity(cur.len()),
             cur,
             xyz,
-            candidate_degenerate: vec![false; degenerate.len()],
+            candidate_degenerate: vec![CellState::default(); degenerate.len()],
             degenerate,
             phases: PhaseSeconds {
                 setup: start.elapsed().as_secs_f64(),
@@ -457,7 +453,8 @@ impl<'a> Stepper<'a> {
         std::mem::swap(&mut self.degenerate, &mut self.candidate_degenerate);
         self.lap(|p| &mut p.fold_guard);
         quality::positions_into(surface, &self.cur, &mut self.xyz);
-        let (mean, nfolded) = quality::mean_deviation(&mesh.cells, &self.cur, &self.xyz);
+        let mean = quality::mean_deviation(&mesh.cells, &self.xyz);
+        let nfolded = self.degenerate.iter().filter(|s| s.folded).count();
         self.lap(|p| &mut p.quality);
         Ok(Step::Taken(IterationRecord {
             iteration: it,

@@ -94,6 +94,43 @@ pub fn corner_angle_deg(p: [f64; 3], q: [f64; 3], r: [f64; 3]) -> Option<f64> {
     Some(c.clamp(-1.0, 1.0).acos().to_degrees())
 }
 
+#[inline]
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// The corner angles of a cell in degrees, in the order of
+/// [`Cell::for_each_corner`], and how many there are (`None` at a corner
+/// with a zero-length edge). The values of [`corner_angle_deg`], bit for
+/// bit, with each edge formed and measured once rather than once for each
+/// of the two corners it bounds: corner k sees edge k (to the next node) and
+/// edge k − 1 reversed, and reversing an edge only flips signs.
+#[inline]
+pub fn corner_angles_deg(cell: &Cell, xyz: &[[f64; 3]]) -> ([Option<f64>; 4], usize) {
+    match cell {
+        Cell::Tri(n) => {
+            let [a, b, c] = angles_of(n, xyz);
+            ([a, b, c, None], 3)
+        }
+        Cell::Quad(n) => (angles_of(n, xyz), 4),
+    }
+}
+
+#[inline]
+fn angles_of<const K: usize>(nodes: &[usize; K], xyz: &[[f64; 3]]) -> [Option<f64>; K] {
+    let x: [[f64; 3]; K] = std::array::from_fn(|k| xyz[nodes[k]]);
+    let edge: [[f64; 3]; K] = std::array::from_fn(|k| sub(x[(k + 1) % K], x[k]));
+    let len: [f64; K] = std::array::from_fn(|k| norm(edge[k]));
+    std::array::from_fn(|k| {
+        let prev = (k + K - 1) % K;
+        if len[k] == 0.0 || len[prev] == 0.0 {
+            return None;
+        }
+        let c = -dot(edge[k], edge[prev]) / (len[k] * len[prev]);
+        Some(c.clamp(-1.0, 1.0).acos().to_degrees())
+    })
+}
+
 /// The ideal corner angle of a cell: 90° for quads, 60° for triangles.
 pub fn ideal_angle_deg(cell: &Cell) -> f64 {
     if cell.is_quad() { 90.0 } else { 60.0 }
@@ -117,17 +154,20 @@ fn corners(cell: &Cell, xyz: &[[f64; 3]]) -> Corners {
         max_angle: f64::NEG_INFINITY,
         ..Default::default()
     };
-    cell.for_each_corner(|p, q, r| match corner_angle_deg(xyz[p], xyz[q], xyz[r]) {
-        Some(a) => {
-            let d = (a - ideal).abs();
-            c.sum += d;
-            c.count += 1;
-            c.min_angle = c.min_angle.min(a);
-            c.max_angle = c.max_angle.max(a);
-            c.max_dev = c.max_dev.max(d);
+    let (angles, k) = corner_angles_deg(cell, xyz);
+    for angle in &angles[..k] {
+        match *angle {
+            Some(a) => {
+                let d = (a - ideal).abs();
+                c.sum += d;
+                c.count += 1;
+                c.min_angle = c.min_angle.min(a);
+                c.max_angle = c.max_angle.max(a);
+                c.max_dev = c.max_dev.max(d);
+            }
+            None => c.degenerate += 1,
         }
-        None => c.degenerate += 1,
-    });
+    }
     c
 }
 
@@ -170,26 +210,20 @@ pub fn cell_quality(cell: &Cell, uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> CellQuali
     }
 }
 
-/// Mean deviation from orthogonality (degrees) and the folded-cell count:
-/// what the Picard loop watches every iteration.
-pub fn mean_deviation(cells: &[Cell], uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> (f64, usize) {
-    let parts: Vec<(f64, usize, usize)> = cells
+/// Mean deviation from orthogonality (degrees): what the Picard loop
+/// watches every iteration (the folded cells it counts in its fold guard).
+pub fn mean_deviation(cells: &[Cell], xyz: &[[f64; 3]]) -> f64 {
+    let parts: Vec<(f64, usize)> = cells
         .par_chunks(CHUNK)
         .map(|chunk| {
-            chunk.iter().fold((0.0, 0, 0), |(s, n, f), cell| {
+            chunk.iter().fold((0.0, 0), |(s, n), cell| {
                 let c = corners(cell, xyz);
-                (
-                    s + c.sum,
-                    n + c.count,
-                    f + super::mesh::is_folded(uv, cell) as usize,
-                )
+                (s + c.sum, n + c.count)
             })
         })
         .collect();
-    let (s, n, f) = parts
-        .iter()
-        .fold((0.0, 0, 0), |(s, n, f), p| (s + p.0, n + p.1, f + p.2));
-    (if n > 0 { s / n as f64 } else { 0.0 }, f)
+    let (s, n) = parts.iter().fold((0.0, 0), |(s, n), p| (s + p.0, n + p.1));
+    if n > 0 { s / n as f64 } else { 0.0 }
 }
 
 /// The quality summary and per-cell values of a mesh on a surface.
@@ -230,13 +264,11 @@ pub fn evaluate(
                 .iter()
                 .map(|cell| {
                     let ideal = ideal_angle_deg(cell);
-                    let mut squares = 0.0;
-                    cell.for_each_corner(|p, q, r| {
-                        if let Some(a) = corner_angle_deg(xyz[p], xyz[q], xyz[r]) {
-                            squares += ((a - ideal).abs() - mean).powi(2);
-                        }
-                    });
-                    squares
+                    let (angles, k) = corner_angles_deg(cell, xyz);
+                    angles[..k]
+                        .iter()
+                        .flatten()
+                        .fold(0.0, |s, a| s + ((a - ideal).abs() - mean).powi(2))
                 })
                 .sum::<f64>()
         })
@@ -380,6 +412,44 @@ mod tests {
         assert!(per[0].scaled_jacobian <= 0.0);
     }
 
+    /// The edge-once corner angles are corner_angle_deg's, bit for bit, on
+    /// skewed cells of a curved surface, in a folded quad and beside a
+    /// zero-length edge.
+    #[test]
+    fn corner_angles_are_the_per_corner_angles_bit_for_bit() {
+        let uv: Vec<[f64; 2]> = (0..40)
+            .map(|k| {
+                let t = k as f64;
+                [
+                    0.37 * t + 0.11 * (1.3 * t).sin(),
+                    -1.2 + 0.06 * t + 0.2 * (0.7 * t).cos(),
+                ]
+            })
+            .collect();
+        let mut xyz = positions(&Builtin::Corkscrew, &uv);
+        xyz[7] = xyz[6]; // a zero-length edge
+        let mut cells = vec![];
+        for k in 0..36 {
+            cells.push(Cell::Quad([k, k + 1, k + 3, k + 2]));
+            cells.push(Cell::Quad([k, k + 2, k + 1, k + 3])); // folded
+            cells.push(Cell::Tri([k, k + 1, k + 2]));
+        }
+        for cell in &cells {
+            let (angles, k) = corner_angles_deg(cell, &xyz);
+            let mut expect = vec![];
+            cell.for_each_corner(|p, q, r| expect.push(corner_angle_deg(xyz[p], xyz[q], xyz[r])));
+            assert_eq!(k, expect.len());
+            for (a, e) in angles[..k].iter().zip(&expect) {
+                assert_eq!(a.map(f64::to_bits), e.map(f64::to_bits), "{cell:?}");
+            }
+        }
+        assert!(
+            cells
+                .iter()
+                .any(|c| corner_angles_deg(c, &xyz).0.contains(&None))
+        );
+    }
+
     /// METHOD.md: the 21 × 21 uniform corkscrew grid gives 31.0 / 13.8.
     #[test]
     fn corkscrew_grid_matches_measured_values() {
@@ -417,7 +487,7 @@ mod tests {
             s.std_deviation_deg
         );
         let xyz = positions(&Builtin::Corkscrew, &uv);
-        let (m, f) = mean_deviation(&cells, &uv, &xyz);
-        assert!((m - s.mean_deviation_deg).abs() < 1e-9 && f == 0);
+        let m = mean_deviation(&cells, &xyz);
+        assert!((m - s.mean_deviation_deg).abs() < 1e-9);
     }
 }
