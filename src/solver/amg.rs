@@ -600,7 +600,7 @@ impl Hierarchy {
     pub fn apply(&mut self, a: &Csr, r: &[f64], z: &mut [f64]) {
         if self.levels.is_empty() {
             z.copy_from_slice(r);
-            self.coarse.solve_in_place(z, 1);
+            self.coarse.precondition_in_place(z, 1);
             return;
         }
         self.work[0].b.copy_from_slice(r);
@@ -628,7 +628,7 @@ fn cycle(
     if l == levels.len() {
         let w = &mut work[l];
         w.x.copy_from_slice(&w.b);
-        coarse.solve_in_place(&mut w.x, 1);
+        coarse.precondition_in_place(&mut w.x, 1);
         return;
     }
     let a = if l == 0 {

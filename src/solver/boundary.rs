@@ -611,7 +611,7 @@ impl ReducedSystem {
             unreachable!("direct_pcg on a multigrid system")
         };
         let mut z = r.clone();
-        chol.solve_in_place(&mut z, k);
+        chol.precondition_in_place(&mut z, k);
         let mut p = z.clone();
         let mut rz: Vec<f64> = (0..k)
             .map(|c| dot(&r[c * m..(c + 1) * m], &z[c * m..(c + 1) * m]))
@@ -660,7 +660,7 @@ impl ReducedSystem {
                 break;
             }
             z.copy_from_slice(&r);
-            chol.solve_in_place(&mut z, k);
+            chol.precondition_in_place(&mut z, k);
             for c in 0..k {
                 if done[c] {
                     continue;

@@ -85,13 +85,15 @@ pub const SUPERNODAL_FLOP_SPEEDUP: f64 = 13.0;
 /// A sparse Cholesky factorisation whose symbolic part is computed once and
 /// whose numeric part is recomputed in place for new values of the same pattern.
 ///
-/// faer factorises; the triangular solves of a simplicial factor (what faer
-/// chooses on the small 2-D systems this path serves) are our own
-/// [`SimplicialSolve`]: the reduced systems are solved one or two
-/// right-hand sides at a time, several times a Picard iteration (CG on a
-/// stale factor), and faer's general solve (any conjugation, any number of
-/// columns, the permutation applied through a dense workspace) measured
-/// about 9.6 instructions per factor entry and solve there.
+/// faer factorises and solves exactly ([`Cholesky::solve_in_place`]). As a
+/// CG preconditioner ([`Cholesky::precondition_in_place`]) a simplicial
+/// factor (what faer chooses on the small 2-D systems this path serves) is
+/// applied by our own [`SimplicialSolve`], on a copy of L rounded to f32:
+/// the reduced systems are preconditioned one or two right-hand sides at a
+/// time, several times a Picard iteration (CG on a stale factor), and
+/// faer's general solve (any conjugation, any number of columns, the
+/// permutation applied through a dense workspace) measured about 9.6
+/// instructions per factor entry and solve there.
 pub struct Cholesky {
     pattern: LowerPattern,
     symbolic: SymbolicCholesky<usize>,
@@ -103,20 +105,24 @@ pub struct Cholesky {
 }
 
 /// A simplicial factor L laid out for the solves L Lᵀ (P x) = P b with
-/// 32-bit indices, both substitutions in gather form (a dot product per
-/// unknown, no scattered stores): the forward one by rows of L, the backward
-/// one by columns of L (rows of Lᵀ). The off-diagonal values by rows and the
-/// reciprocal diagonal are refreshed after each numeric factorisation.
+/// 32-bit indices, both substitutions sweeping the columns of L as faer
+/// stores them: the forward one in scatter form (each solved unknown
+/// updates the ones below it), the backward one in gather form (a dot
+/// product per unknown, as a row of Lᵀ). The values and the reciprocal
+/// diagonal are refreshed after each numeric factorisation.
+///
+/// The off-diagonal values are kept in f32 and the sums formed in f64: this
+/// is a preconditioner (CG's residual, in f64, decides the accuracy), and
+/// the rounding, 6e-8 of each entry, is far below the staleness of a factor
+/// reused over Picard iterations. One layout in f32 is 8 bytes an entry
+/// where a row and a column layout in f64 were 24: the sweeps are
+/// memory-bound, and at 101 × 51 both systems' factors now stay in cache.
 struct SimplicialSolve {
-    /// Columns of L as faer stores them (diagonal first): starts and rows;
-    /// the values are faer's own.
+    /// Columns of L as faer stores them (diagonal first): starts, rows and
+    /// values in f32 (the diagonal's slot unused).
     col_ptr: Vec<u32>,
     col_row: Vec<u32>,
-    /// Rows of L without the diagonal, and each entry's position in faer's values.
-    row_ptr: Vec<u32>,
-    row_col: Vec<u32>,
-    row_src: Vec<u32>,
-    row_val: Vec<f64>,
+    col_val: Vec<f32>,
     /// 1 / L_jj (L_jj is first in column j).
     diag_inv: Vec<f64>,
     /// `fwd[i]`: the original index of permuted unknown i.
@@ -143,70 +149,49 @@ impl SimplicialSolve {
         if !well_formed {
             return None;
         }
-        let off = idx.len() - n;
-        let mut solve = Self {
+        Some(Self {
             col_ptr: ptr.iter().map(|&p| p as u32).collect(),
             col_row: idx.iter().map(|&i| i as u32).collect(),
-            row_ptr: vec![0; n + 1],
-            row_col: vec![0; off],
-            row_src: vec![0; off],
-            row_val: vec![0.0; off],
+            col_val: vec![0.0; idx.len()],
             diag_inv: vec![0.0; n],
             fwd: match symbolic.perm() {
                 Some(p) => p.arrays().0.iter().map(|&i| i as u32).collect(),
                 None => (0..n as u32).collect(),
             },
             work: vec![0.0; n],
-        };
-        for j in 0..n {
-            for &i in &idx[ptr[j] + 1..ptr[j + 1]] {
-                solve.row_ptr[i + 1] += 1;
-            }
-        }
-        for i in 0..n {
-            solve.row_ptr[i + 1] += solve.row_ptr[i];
-        }
-        let mut fill: Vec<u32> = solve.row_ptr[..n].to_vec();
-        for j in 0..n {
-            for p in ptr[j] + 1..ptr[j + 1] {
-                let f = &mut fill[idx[p]];
-                solve.row_col[*f as usize] = j as u32;
-                solve.row_src[*f as usize] = p as u32;
-                *f += 1;
-            }
-        }
-        Some(solve)
+        })
     }
 
     /// Takes faer's values of a new factor.
     fn refresh(&mut self, l: &[f64]) {
-        for (v, &p) in self.row_val.iter_mut().zip(&self.row_src) {
-            *v = l[p as usize];
+        for (v, &x) in self.col_val.iter_mut().zip(l) {
+            *v = x as f32;
         }
         for (d, &p) in self.diag_inv.iter_mut().zip(&self.col_ptr) {
             *d = 1.0 / l[p as usize];
         }
     }
 
-    /// x ← (L Lᵀ)⁻¹ x for one column (original numbering); `l` holds
-    /// faer's values of the factor last given to [`Self::refresh`].
-    fn solve(&mut self, l: &[f64], x: &mut [f64]) {
+    /// x ← (L̃ L̃ᵀ)⁻¹ x for one column (original numbering), L̃ the factor
+    /// last given to [`Self::refresh`] with its off-diagonal rounded to f32.
+    fn precondition(&mut self, x: &mut [f64]) {
         let n = self.work.len();
         assert_eq!(x.len(), n);
         let work = &mut self.work;
         for (w, &i) in work.iter_mut().zip(&self.fwd) {
             *w = x[i as usize];
         }
-        // L y = P b, row by row
-        for i in 0..n {
-            let (a, b) = (self.row_ptr[i] as usize, self.row_ptr[i + 1] as usize);
-            let s = work[i] - sparse_dot(&self.row_col[a..b], &self.row_val[a..b], work);
-            work[i] = s * self.diag_inv[i];
+        // L y = P b, column by column: y_j, then its share off the rows below
+        for j in 0..n {
+            let yj = work[j] * self.diag_inv[j];
+            work[j] = yj;
+            let (a, b) = (self.col_ptr[j] as usize + 1, self.col_ptr[j + 1] as usize);
+            sparse_axpy(&self.col_row[a..b], &self.col_val[a..b], -yj, work);
         }
         // Lᵀ z = y, column of L by column, from the last
         for j in (0..n).rev() {
             let (a, b) = (self.col_ptr[j] as usize + 1, self.col_ptr[j + 1] as usize);
-            let s = work[j] - sparse_dot(&self.col_row[a..b], &l[a..b], work);
+            let s = work[j] - sparse_dot(&self.col_row[a..b], &self.col_val[a..b], work);
             work[j] = s * self.diag_inv[j];
         }
         for (w, &i) in work.iter().zip(&self.fwd) {
@@ -215,14 +200,28 @@ impl SimplicialSolve {
     }
 }
 
-/// Σ_k val[k] · x[idx[k]] with four partial sums, so that the additions of
+/// x[idx[k]] += alpha · val[k] for every k (in f64).
+///
+/// Every index must be below `x.len()` (checked by [`SimplicialSolve::new`]
+/// for the factor's indices; asserted here in debug builds).
+#[inline]
+fn sparse_axpy(idx: &[u32], val: &[f32], alpha: f64, x: &mut [f64]) {
+    debug_assert!(idx.iter().all(|&i| (i as usize) < x.len()));
+    for (&i, &v) in idx.iter().zip(val) {
+        // SAFETY: the indices are below x.len() (see above)
+        let xi = unsafe { x.get_unchecked_mut(i as usize) };
+        *xi += alpha * f64::from(v);
+    }
+}
+
+/// Σ_k val[k] · x[idx[k]] (in f64) with four partial sums, so that the additions of
 /// a row do not wait on each other (a single running sum makes the
 /// substitutions latency-bound: one floating-point add a step).
 ///
 /// Every index must be below `x.len()` (checked by [`SimplicialSolve::new`]
 /// for the factor's indices; asserted here in debug builds).
 #[inline]
-fn sparse_dot(idx: &[u32], val: &[f64], x: &[f64]) -> f64 {
+fn sparse_dot(idx: &[u32], val: &[f32], x: &[f64]) -> f64 {
     debug_assert!(idx.iter().all(|&i| (i as usize) < x.len()));
     // SAFETY: the indices are below x.len() (see above)
     let at = |i: u32| unsafe { *x.get_unchecked(i as usize) };
@@ -230,13 +229,13 @@ fn sparse_dot(idx: &[u32], val: &[f64], x: &[f64]) -> f64 {
     let (idx4, idx_rest) = idx.split_at(idx.len() / 4 * 4);
     let (val4, val_rest) = val.split_at(idx4.len());
     for (i, v) in idx4.chunks_exact(4).zip(val4.chunks_exact(4)) {
-        acc[0] += v[0] * at(i[0]);
-        acc[1] += v[1] * at(i[1]);
-        acc[2] += v[2] * at(i[2]);
-        acc[3] += v[3] * at(i[3]);
+        acc[0] += f64::from(v[0]) * at(i[0]);
+        acc[1] += f64::from(v[1]) * at(i[1]);
+        acc[2] += f64::from(v[2]) * at(i[2]);
+        acc[3] += f64::from(v[3]) * at(i[3]);
     }
     for (&i, &v) in idx_rest.iter().zip(val_rest) {
-        acc[0] += v * at(i);
+        acc[0] += f64::from(v) * at(i);
     }
     (acc[0] + acc[1]) + (acc[2] + acc[3])
 }
@@ -344,17 +343,28 @@ impl Cholesky {
         Ok(())
     }
 
-    /// Solves in place for every column of `rhs` (n × k, column-major).
+    /// Applies the factorisation as a preconditioner to every column of
+    /// `rhs` (n × k, column-major): the solve with L rounded to f32 when L
+    /// is simplicial (see [`SimplicialSolve`]), else the exact solve.
+    pub fn precondition_in_place(&mut self, rhs: &mut [f64], columns: usize) {
+        assert!(self.factored, "solve before a successful factorisation");
+        let n = self.pattern.n;
+        assert_eq!(rhs.len(), n * columns);
+        match &mut self.simplicial {
+            Some(simplicial) => {
+                for x in rhs.chunks_exact_mut(n.max(1)) {
+                    simplicial.precondition(x);
+                }
+            }
+            None => self.solve_in_place(rhs, columns),
+        }
+    }
+
+    /// Solves exactly (in f64) for every column of `rhs` (n × k, column-major).
     pub fn solve_in_place(&mut self, rhs: &mut [f64], columns: usize) {
         assert!(self.factored, "solve before a successful factorisation");
         let n = self.pattern.n;
         assert_eq!(rhs.len(), n * columns);
-        if let Some(simplicial) = &mut self.simplicial {
-            for x in rhs.chunks_exact_mut(n.max(1)) {
-                simplicial.solve(&self.l_values, x);
-            }
-            return;
-        }
         let mat = MatMut::from_column_major_slice_mut(rhs, n, columns);
         LltRef::new(&self.symbolic, &self.l_values).solve_in_place_with_conj(
             Conj::No,
@@ -468,33 +478,56 @@ mod tests {
         )
     }
 
-    /// Our simplicial solves agree with faer's general solve on the same
-    /// factor, for one and for two right-hand sides.
+    /// The f32 simplicial preconditioner agrees with faer's exact solve on
+    /// the same factor to f32's precision, for one and two right-hand sides,
+    /// and the exact solve is exact.
     #[test]
-    fn simplicial_solve_agrees_with_faer() {
+    fn simplicial_preconditioner_agrees_with_the_exact_solve() {
         let (pattern, vals) = grid_system(30);
         let n = pattern.n;
-        let mut ours = Cholesky::analyse(pattern.clone(), Par::Seq).unwrap();
-        assert!(ours.simplicial.is_some(), "a 2-D grid factor is simplicial");
-        let perm = ours.symbolic.perm().expect("AMD permutes");
+        let mut chol = Cholesky::analyse(pattern.clone(), Par::Seq).unwrap();
+        assert!(chol.simplicial.is_some(), "a 2-D grid factor is simplicial");
+        let perm = chol.symbolic.perm().expect("AMD permutes");
         assert!(perm.arrays().0.iter().enumerate().any(|(i, &p)| p != i));
-        let mut faers = Cholesky::analyse(pattern, Par::Seq).unwrap();
-        faers.simplicial = None;
-        ours.factorize(&vals).unwrap();
-        faers.factorize(&vals).unwrap();
+        chol.factorize(&vals).unwrap();
+        // K x for the lower-triangle storage
+        let multiply = |x: &[f64]| {
+            let mut y = vec![0.0; n];
+            for j in 0..n {
+                for p in pattern.col_ptr[j]..pattern.col_ptr[j + 1] {
+                    let i = pattern.row_idx[p];
+                    y[i] += vals[p] * x[j];
+                    if i != j {
+                        y[j] += vals[p] * x[i];
+                    }
+                }
+            }
+            y
+        };
         for columns in [1, 2] {
             let b: Vec<f64> = (0..n * columns)
                 .map(|i| ((i * 37) % 101) as f64 / 50.0 - 1.0)
                 .collect();
             let (mut x, mut y) = (b.clone(), b.clone());
-            ours.solve_in_place(&mut x, columns);
-            faers.solve_in_place(&mut y, columns);
-            let err = x
-                .iter()
-                .zip(&y)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            assert!(err < 1e-13, "{columns} columns: max difference {err:e}");
+            chol.solve_in_place(&mut x, columns);
+            chol.precondition_in_place(&mut y, columns);
+            for c in 0..columns {
+                let cols = c * n..(c + 1) * n;
+                let r = multiply(&x[cols.clone()]);
+                let res = r.iter().zip(&b[cols.clone()]).map(|(a, b)| (a - b).abs());
+                assert!(res.fold(0.0, f64::max) < 1e-12, "the exact solve is exact");
+                let scale = x[cols.clone()].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let err = x[cols.clone()]
+                    .iter()
+                    .zip(&y[cols])
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(err > 0.0, "the preconditioner rounds L to f32");
+                assert!(
+                    err < 1e-5 * scale,
+                    "{columns} columns: difference {err:e} of {scale}"
+                );
+            }
         }
     }
 
