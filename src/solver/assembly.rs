@@ -377,22 +377,19 @@ impl Assembly {
             colour.par_iter().try_for_each(|&ci| {
                 let cell = &cells[ci];
                 let nodes = cell.nodes();
-                let e = match (cell, this.quadrature) {
-                    (Cell::Quad(_), Quadrature::Gauss2) => integrate(
-                        &QUAD_GAUSS2,
-                        &gather(uv, nodes),
-                        &gather(reference, nodes),
-                        surface,
-                        params,
-                    ),
-                    (Cell::Quad(_), Quadrature::Gauss3) => integrate(
-                        &QUAD_GAUSS3,
-                        &gather(uv, nodes),
-                        &gather(reference, nodes),
-                        surface,
-                        params,
-                    ),
-                    (Cell::Tri(_), _) => integrate(
+                let e = match cell {
+                    Cell::Quad(_) => {
+                        let (cur, refv) = (gather(uv, nodes), gather(reference, nodes));
+                        match this.quadrature {
+                            Quadrature::Gauss2 => {
+                                integrate(&QUAD_GAUSS2, &cur, &refv, surface, params)
+                            }
+                            Quadrature::Gauss3 => {
+                                integrate(&QUAD_GAUSS3, &cur, &refv, surface, params)
+                            }
+                        }
+                    }
+                    Cell::Tri(_) => integrate(
                         &TRI_RULE,
                         &gather(uv, nodes),
                         &gather(reference, nodes),
