@@ -207,10 +207,20 @@ impl SimplicialSolve {
 #[inline]
 fn sparse_axpy(idx: &[u32], val: &[f32], alpha: f64, x: &mut [f64]) {
     debug_assert!(idx.iter().all(|&i| (i as usize) < x.len()));
-    for (&i, &v) in idx.iter().zip(val) {
-        // SAFETY: the indices are below x.len() (see above)
-        let xi = unsafe { x.get_unchecked_mut(i as usize) };
-        *xi += alpha * f64::from(v);
+    // SAFETY: the indices are below x.len() (see above)
+    let mut add =
+        |i: u32, v: f32| unsafe { *x.get_unchecked_mut(i as usize) += alpha * f64::from(v) };
+    // the indices of a column are distinct: four updates need not wait on each other
+    let (idx4, idx_rest) = idx.split_at(idx.len() / 4 * 4);
+    let (val4, val_rest) = val.split_at(idx4.len());
+    for (i, v) in idx4.chunks_exact(4).zip(val4.chunks_exact(4)) {
+        add(i[0], v[0]);
+        add(i[1], v[1]);
+        add(i[2], v[2]);
+        add(i[3], v[3]);
+    }
+    for (&i, &v) in idx_rest.iter().zip(val_rest) {
+        add(i, v);
     }
 }
 

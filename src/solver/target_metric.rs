@@ -219,8 +219,10 @@ pub fn diffusion(
     if !sqrt_g.is_finite() || sqrt_g <= 1e-12 * scale {
         return Err(TargetError::Degenerate { det_j });
     }
+    // √g g^{αβ} = adj(g) / √g, since det g = (√g)²: one division, not three
+    let inv = 1.0 / sqrt_g;
     Ok(Diffusion {
-        tensor: [g22 / sqrt_g, -g12 / sqrt_g, g11 / sqrt_g],
+        tensor: [g22 * inv, -g12 * inv, g11 * inv],
         sqrt_g,
     })
 }
