@@ -81,6 +81,15 @@ fn norm(a: [f64; 3]) -> f64 {
     (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
 }
 
+/// The arc cosine of every corner angle: musl's (the `libm` crate), within
+/// 1 ulp like glibc's but about a fifth faster on these arguments (no
+/// rounding-mode save and restore). The per-iteration quality takes one a
+/// corner, 20 000 an iteration at 101 × 51.
+#[inline]
+fn acos(x: f64) -> f64 {
+    libm::acos(x)
+}
+
 /// Angle at corner p between the straight edges to q and r, degrees; `None`
 /// for a zero-length edge.
 #[inline]
@@ -91,7 +100,7 @@ pub fn corner_angle_deg(p: [f64; 3], q: [f64; 3], r: [f64; 3]) -> Option<f64> {
         return None;
     }
     let c = (e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2]) / (n1 * n2);
-    Some(c.clamp(-1.0, 1.0).acos().to_degrees())
+    Some(acos(c.clamp(-1.0, 1.0)).to_degrees())
 }
 
 #[inline]
@@ -127,7 +136,7 @@ fn angles_of<const K: usize>(nodes: &[usize; K], xyz: &[[f64; 3]]) -> [Option<f6
             return None;
         }
         let c = -dot(edge[k], edge[prev]) / (len[k] * len[prev]);
-        Some(c.clamp(-1.0, 1.0).acos().to_degrees())
+        Some(acos(c.clamp(-1.0, 1.0)).to_degrees())
     })
 }
 

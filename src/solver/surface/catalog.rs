@@ -150,26 +150,30 @@ impl Surface for Builtin {
     /// Closed forms of Eq. 14 where the surface has them (the test
     /// `closed_form_beltrami_differentials_match_the_jet` checks each against
     /// the jet); the graphs use the jet, which costs them no trigonometry.
+    ///
+    /// Sines and cosines here are musl's (the `libm` crate): within 1 ulp
+    /// like glibc's, and faster, with no rounding-mode save and restore; the
+    /// assembly asks for (F, G) at every quadrature point of every iteration.
     fn beltrami(&self, u: f64, v: f64) -> Result<[f64; 2], MetricError> {
         let fg = match self {
             // flat and isometric in (u, v)
             Builtin::Plane | Builtin::Cylinder => [0.0, 0.0],
             // h = 1, h_uu = 1 + cos²v, h_uv = cos v, h_vv = 1
             Builtin::Corkscrew => {
-                let (sv, cv) = v.sin_cos();
+                let (sv, cv) = libm::sincos(v);
                 [sv, -2.0 * sv * cv]
             }
             // h_uu = cos²v, h_uv = 0, h_vv = 1, √h = cos v
             Builtin::Sphere => [0.0, -v.tan()],
             // h_uu = ρ², h_uv = 0, h_vv = r², √h = r ρ, ρ = R + r cos v
             Builtin::Torus => {
-                let (sv, cv) = v.sin_cos();
+                let (sv, cv) = libm::sincos(v);
                 [0.0, -sv / (TORUS_RR * (TORUS_R + TORUS_RR * cv))]
             }
             // ρ = 4 + ½ sin 3v: h_uu = ρ², h_uv = 0, h_vv = 1 + ρ'², √h = ρ s
             // with s² = 1 + ρ'²: G = ρ' (s² − ρ ρ'') / (ρ s⁴)
             Builtin::Corrugated => {
-                let (s3, c3) = (3.0 * v).sin_cos();
+                let (s3, c3) = libm::sincos(3.0 * v);
                 let (r, rv, rvv) = (4.0 + 0.5 * s3, 1.5 * c3, -4.5 * s3);
                 let s2 = 1.0 + rv * rv;
                 [0.0, rv * (s2 - r * rvv) / (r * s2 * s2)]
