@@ -27,8 +27,9 @@
 //! An iterate that would fold a cell that was not folded before (a corner
 //! triangle with non-positive signed area in (u, v)), make such a cell
 //! degenerate (a sliver the next assembly could not integrate; see
-//! [`is_degenerate`]), or put a node outside the domain, is damped: the step
-//! is halved, up to [`MAX_HALVINGS`] times, until no new fold appears. If no
+//! [`is_degenerate`](super::mesh::is_degenerate)), or put a node outside
+//! the domain, is damped: the step is halved, up to [`MAX_HALVINGS`] times,
+//! until no new fold appears. If no
 //! damped step is valid the run stops with the last valid iterate
 //! (`stop_reason: fold_guard`). The report counts damped steps. Folded (or
 //! degenerate) input cells are not "new" folds: the coarse-grained metric
@@ -149,16 +150,16 @@ pub struct IterationRecord {
     pub step: f64,
 }
 
-/// True when `next` folds or degenerates a cell that `was_degenerate` says
-/// was neither ([`is_degenerate`]), or puts a node outside the domain.
+/// True when `next` folds or degenerates a cell that `was` says was neither
+/// ([`super::mesh::is_degenerate`]), or puts a node outside the domain.
 ///
 /// Degenerate, not only folded: at a large λ² a step may shrink a cell by
 /// orders of magnitude while its corner triangles stay positive, and the next
 /// assembly cannot integrate a cell that thin.
 ///
 /// Unless a node is outside the domain, `now` receives every cell's state at
-/// `next`: the flags of the next iteration when `next` is taken, and its
-/// folded-cell count, so the cells are not examined twice.
+/// `next`: the flags of the next iteration when `next` is taken, and the
+/// folded cells its record counts, so the cells are not examined twice.
 fn creates_fold(
     mesh: &Mesh,
     was: &[CellState],
@@ -217,9 +218,10 @@ pub struct Stepper<'a> {
     trial: Vec<[f64; 2]>,
     reference: Vec<[f64; 2]>,
     xyz: Vec<[f64; 3]>,
-    degenerate: Vec<CellState>,
+    /// The cells' states (folded, degenerate) at the current iterate.
+    cell_states: Vec<CellState>,
     /// The cells' states at a candidate iterate (see [`creates_fold`]).
-    candidate_degenerate: Vec<CellState>,
+    candidate_states: Vec<CellState>,
     /// Wall-clock seconds by phase so far.
     pub phases: PhaseSeconds,
     clock: Instant,
@@ -285,7 +287,7 @@ impl<'a> Stepper<'a> {
         let cur = mesh.uv.clone();
         let xyz = quality::positions(surface, &cur);
         let (initial, _) = quality::evaluate(&mesh.cells, &cur, &xyz);
-        let degenerate: Vec<CellState> =
+        let cell_states: Vec<CellState> =
             mesh.cells.par_iter().map(|c| cell_state(&cur, c)).collect();
         Ok(Stepper {
             mesh,
@@ -305,8 +307,8 @@ impl<'a> Stepper<'a> {
             reference: Vec::with_capacity(cur.len()),
             cur,
             xyz,
-            candidate_degenerate: vec![CellState::default(); degenerate.len()],
-            degenerate,
+            candidate_states: vec![CellState::default(); cell_states.len()],
+            cell_states,
             phases: PhaseSeconds {
                 setup: start.elapsed().as_secs_f64(),
                 ..PhaseSeconds::default()
@@ -408,10 +410,10 @@ impl<'a> Stepper<'a> {
         let mut step = 1.0;
         if creates_fold(
             mesh,
-            &self.degenerate,
+            &self.cell_states,
             &self.next,
             surface,
-            &mut self.candidate_degenerate,
+            &mut self.candidate_states,
         ) {
             let mut ok = false;
             self.trial.resize(self.next.len(), [0.0; 2]);
@@ -425,10 +427,10 @@ impl<'a> Stepper<'a> {
                     });
                 if !creates_fold(
                     mesh,
-                    &self.degenerate,
+                    &self.cell_states,
                     &self.trial,
                     surface,
-                    &mut self.candidate_degenerate,
+                    &mut self.candidate_states,
                 ) {
                     ok = true;
                     break;
@@ -450,11 +452,11 @@ impl<'a> Stepper<'a> {
             })
             .reduce(|| 0.0, f64::max);
         std::mem::swap(&mut self.cur, &mut self.next);
-        std::mem::swap(&mut self.degenerate, &mut self.candidate_degenerate);
+        std::mem::swap(&mut self.cell_states, &mut self.candidate_states);
         self.lap(|p| &mut p.fold_guard);
         quality::positions_into(surface, &self.cur, &mut self.xyz);
         let mean = quality::mean_deviation(&mesh.cells, &self.xyz);
-        let nfolded = self.degenerate.iter().filter(|s| s.folded).count();
+        let nfolded = self.cell_states.iter().filter(|s| s.folded).count();
         self.lap(|p| &mut p.quality);
         Ok(Step::Taken(IterationRecord {
             iteration: it,
