@@ -394,7 +394,7 @@ enum Upkeep {
 /// the current K, warm-started from the caller's start (the extrapolated
 /// iterate of [`super::picard::Stepper::solve_linear`]) and preconditioned by
 /// the last factor, and refactorises only when CG needs many iterations (see
-/// [`refactorise_next`]) or fails to converge in [`MAX_CG_ITERATIONS`]
+/// `refactorise_next`) or fails to converge in [`MAX_CG_ITERATIONS`]
 /// (then it solves directly). The first solve is always a direct one. The
 /// residual is driven to [`CG_RTOL`] relative to the right-hand side.
 ///

@@ -88,7 +88,7 @@ pub const SUPERNODAL_FLOP_SPEEDUP: f64 = 13.0;
 /// faer factorises and solves exactly ([`Cholesky::solve_in_place`]). As a
 /// CG preconditioner ([`Cholesky::precondition_in_place`]) a simplicial
 /// factor (what faer chooses on the small 2-D systems this path serves) is
-/// applied by our own [`SimplicialSolve`], on a copy of L rounded to f32:
+/// applied by our own `SimplicialSolve`, on a copy of L rounded to f32:
 /// the reduced systems are preconditioned one or two right-hand sides at a
 /// time, several times a Picard iteration (CG on a stale factor), and
 /// faer's general solve (any conjugation, any number of columns, the
@@ -355,7 +355,7 @@ impl Cholesky {
 
     /// Applies the factorisation as a preconditioner to every column of
     /// `rhs` (n × k, column-major): the solve with L rounded to f32 when L
-    /// is simplicial (see [`SimplicialSolve`]), else the exact solve.
+    /// is simplicial (see `SimplicialSolve`), else the exact solve.
     pub fn precondition_in_place(&mut self, rhs: &mut [f64], columns: usize) {
         assert!(self.factored, "solve before a successful factorisation");
         let n = self.pattern.n;

@@ -142,7 +142,7 @@ impl Surface for Builtin {
     /// Closed-form derivatives: each catalog surface is a product of a few
     /// elementary functions whose derivatives are written out here (one
     /// `tanh`, or one `sin`/`cos` pair per variable), about ten times cheaper
-    /// than the three hyper-dual passes of [`jet_of`] that user formulas use.
+    /// than the three hyper-dual passes of [`jet_of`](super::jet_of) that user formulas use.
     /// The test `closed_form_jets_match_hyper_duals` checks both agree.
     fn jet(&self, u: f64, v: f64) -> Jet {
         closed_form_jet(*self, u, v)

@@ -192,7 +192,7 @@ impl Op {
 /// The largest integer exponent (in magnitude) raised with `powi`. The
 /// hyper-dual `powi` forms its derivative coefficients n (n − 1) in `i32`,
 /// which overflows past 46 340 (a panic with overflow checks, wrong second
-/// derivatives without); a larger integer exponent goes to [`powf_exact`],
+/// derivatives without); a larger integer exponent goes to `powf_exact`,
 /// which is exact at integers (and negative bases) too.
 pub const MAX_POWI: i32 = 1024;
 
