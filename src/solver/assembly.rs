@@ -85,8 +85,8 @@ const GAUSS2_X: f64 = 0.577_350_269_189_625_8;
 /// √(3/5), the outer abscissa of the 3-point Gauss rule.
 const GAUSS3_X: f64 = 0.774_596_669_241_483_4;
 
-/// 2 × 2 Gauss points on [−1, 1]². The rules are constants so that, with
-/// the element loop unrolled over them, the shape values fold into the code.
+/// 2 × 2 Gauss points on [−1, 1]². The rules are constants: nothing is
+/// built per assembly, and the element loop runs over a known count.
 const QUAD_GAUSS2: [Point<4>; 4] = tensor_rule([-GAUSS2_X, GAUSS2_X], [1.0, 1.0]);
 /// 3 × 3 Gauss points on [−1, 1]².
 const QUAD_GAUSS3: [Point<4>; 9] = tensor_rule(

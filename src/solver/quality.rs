@@ -157,14 +157,19 @@ struct Corners {
 }
 
 fn corners(cell: &Cell, xyz: &[[f64; 3]]) -> Corners {
+    let (angles, k) = corner_angles_deg(cell, xyz);
+    corner_stats(cell, &angles[..k])
+}
+
+/// The statistics of a cell's corner angles (see [`corner_angles_deg`]).
+fn corner_stats(cell: &Cell, angles: &[Option<f64>]) -> Corners {
     let ideal = ideal_angle_deg(cell);
     let mut c = Corners {
         min_angle: f64::INFINITY,
         max_angle: f64::NEG_INFINITY,
         ..Default::default()
     };
-    let (angles, k) = corner_angles_deg(cell, xyz);
-    for angle in &angles[..k] {
+    for angle in angles {
         match *angle {
             Some(a) => {
                 let d = (a - ideal).abs();
@@ -182,7 +187,10 @@ fn corners(cell: &Cell, xyz: &[[f64; 3]]) -> Corners {
 
 /// Full quality of one cell.
 pub fn cell_quality(cell: &Cell, uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> CellQuality {
-    let c = corners(cell, xyz);
+    // each angle once, for the statistics and for the scaled Jacobian
+    let (angles, k) = corner_angles_deg(cell, xyz);
+    let c = corner_stats(cell, &angles[..k]);
+    let mut corner = 0;
     let mut longest: f64 = 0.0;
     let mut shortest = f64::INFINITY;
     let mut sj = f64::INFINITY;
@@ -200,7 +208,8 @@ pub fn cell_quality(cell: &Cell, uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> CellQuali
         if area <= 0.0 {
             folded = true;
         }
-        let s = corner_angle_deg(xyz[p], xyz[q], xyz[r]).map_or(0.0, |a| a.to_radians().sin());
+        let s = angles[corner].map_or(0.0, |a| a.to_radians().sin());
+        corner += 1;
         sj = sj.min(area.signum() * s * tri_scale);
     });
     let count = c.count.max(1) as f64;
