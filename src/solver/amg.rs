@@ -92,6 +92,26 @@ impl Csr {
         });
     }
 
+    /// y = A x, and returns xᵀy summed by the chunks of [`dot`] (so the
+    /// same to the bit as `dot(x, y)` after [`Csr::spmv`]), in one pass.
+    pub fn spmv_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
+        y.par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, ys)| {
+                let mut sum = 0.0;
+                for (k, yi) in ys.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    let (idx, val) = self.row(i);
+                    *yi = idx.iter().zip(val).map(|(&j, &a)| a * x[j as usize]).sum();
+                    sum += x[i] * *yi;
+                }
+                sum
+            })
+            .collect::<Vec<f64>>()
+            .iter()
+            .sum()
+    }
+
     /// The diagonal (zero where a row has no diagonal entry).
     pub fn diagonal(&self) -> Vec<f64> {
         (0..self.rows)
@@ -283,19 +303,53 @@ pub fn dot(x: &[f64], y: &[f64]) -> f64 {
 /// 1/a_ii and a Gershgorin bound max_i Σ_j |a_ij| / a_ii of ρ(D⁻¹A).
 /// A non-positive or non-finite diagonal means K is not SPD.
 fn gershgorin(a: &Csr) -> Result<(Vec<f64>, f64), LinearError> {
-    let diag = a.diagonal();
-    if let Some(i) = diag.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
-        return Err(LinearError::NotPositiveDefinite { pivot: i });
+    let mut dinv = vec![0.0; a.rows];
+    let rho = gershgorin_into(a, &mut dinv)?;
+    Ok((dinv, rho))
+}
+
+/// [`gershgorin`] into `dinv` (length `a.rows`): one parallel pass over the
+/// rows that finds each diagonal, its reciprocal and the row's bound, so a
+/// Picard iteration's refreshed smoother reads the matrix once and allocates
+/// nothing.
+fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
+    debug_assert_eq!(dinv.len(), a.rows);
+    // per chunk: the largest row bound, or the first row whose diagonal is
+    // not positive and finite (the lowest such row over all chunks is named)
+    let (rho, bad) = dinv
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(c, ds)| {
+            let mut rho = 0.0f64;
+            for (k, di) in ds.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                let (idx, val) = a.row(i);
+                let d = idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p]);
+                if !(d.is_finite() && d > 0.0) {
+                    return (rho, Some(i));
+                }
+                *di = 1.0 / d;
+                rho = rho.max(val.iter().map(|v| v.abs()).sum::<f64>() / d);
+            }
+            (rho, None)
+        })
+        .reduce(
+            || (0.0, None),
+            |(r1, b1), (r2, b2)| {
+                let bad = match (b1, b2) {
+                    (Some(x), Some(y)) => Some(x.min(y)),
+                    (x, y) => x.or(y),
+                };
+                (r1.max(r2), bad)
+            },
+        );
+    if let Some(pivot) = bad {
+        return Err(LinearError::NotPositiveDefinite { pivot });
     }
-    let rho = (0..a.rows)
-        .into_par_iter()
-        .with_min_len(CHUNK)
-        .map(|i| a.row(i).1.iter().map(|v| v.abs()).sum::<f64>() / diag[i])
-        .reduce(|| 0.0, f64::max);
     if !rho.is_finite() {
         return Err(LinearError::NotPositiveDefinite { pivot: 0 });
     }
-    Ok((diag.iter().map(|d| 1.0 / d).collect(), rho))
+    Ok(rho)
 }
 
 /// Power iterations on D⁻¹A for its spectral radius.
@@ -460,13 +514,61 @@ struct Level {
     coarse: Csr,
 }
 
-/// Work vectors of one level.
+/// Work vectors of one level l above the coarsest: the smoothed iterate, the
+/// residual and the Chebyshev direction (empty at degree 1, which needs none)
+/// on level l, and the right-hand side and correction of level l + 1.
 #[derive(Default)]
 struct Work {
     x: Vec<f64>,
-    b: Vec<f64>,
     r: Vec<f64>,
     d: Vec<f64>,
+    coarse_b: Vec<f64>,
+    coarse_x: Vec<f64>,
+}
+
+/// The residual, preconditioned residual, direction and A × direction of
+/// [`pcg`].
+#[derive(Default)]
+struct CgWork {
+    r: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    q: Vec<f64>,
+}
+
+/// The vectors of [`pcg`] and of the V-cycle's levels. Their contents do not
+/// outlive a solve, so one workspace serves every system of a run in turn:
+/// at 10⁶ unknowns a set is 64 MB, which two systems need not hold twice,
+/// and kept from one solve to the next it costs no fresh pages.
+#[derive(Default)]
+pub struct Workspace {
+    cg: CgWork,
+    levels: Vec<Work>,
+}
+
+impl Workspace {
+    /// Sizes the vectors for a hierarchy with `sizes` unknowns per level
+    /// (finest first); capacity only grows.
+    fn fit(&mut self, sizes: &[usize]) {
+        let n = sizes[0];
+        for v in [
+            &mut self.cg.r,
+            &mut self.cg.z,
+            &mut self.cg.p,
+            &mut self.cg.q,
+        ] {
+            v.resize(n, 0.0);
+        }
+        self.levels.resize_with(sizes.len() - 1, Work::default);
+        for (w, pair) in self.levels.iter_mut().zip(sizes.windows(2)) {
+            let (n, nc) = (pair[0], pair[1]);
+            w.x.resize(n, 0.0);
+            w.r.resize(n, 0.0);
+            w.d.resize(if CHEBYSHEV_DEGREE > 1 { n } else { 0 }, 0.0);
+            w.coarse_b.resize(nc, 0.0);
+            w.coarse_x.resize(nc, 0.0);
+        }
+    }
 }
 
 /// Smoother data of one level's operator.
@@ -484,7 +586,6 @@ pub struct Hierarchy {
     /// operator except the coarsest.
     smoothers: Vec<Smoother>,
     coarse: Cholesky,
-    work: Vec<Work>,
     /// Smoothers use the Gershgorin bound, a true upper bound of ρ(D⁻¹A),
     /// rather than the sharper power-iteration estimate: then every smoother
     /// is convergent and the V-cycle is SPD for any SPD matrix.
@@ -531,24 +632,12 @@ impl Hierarchy {
         let (pattern, values) = last.lower_pattern();
         let mut chol = Cholesky::analyse(pattern, faer::Par::Seq)?;
         chol.factorize(&values)?;
-        let mut h = Hierarchy {
+        Ok(Hierarchy {
             levels,
             smoothers,
             coarse: chol,
-            work: vec![],
             safe,
-        };
-        h.work = h
-            .sizes()
-            .iter()
-            .map(|&n| Work {
-                x: vec![0.0; n],
-                b: vec![0.0; n],
-                r: vec![0.0; n],
-                d: vec![0.0; n],
-            })
-            .collect();
-        Ok(h)
+        })
     }
 
     /// Stored entries of the coarsest level's Cholesky factor.
@@ -586,49 +675,47 @@ impl Hierarchy {
     /// diagonal anew, and ρ scaled by the change of the Gershgorin bound.
     pub fn update_finest(&mut self, a: &Csr) -> Result<(), LinearError> {
         if let Some(s) = self.smoothers.first_mut() {
-            let (dinv, bound) = gershgorin(a)?;
-            *s = Smoother {
-                dinv,
-                rho: (s.rho * bound / s.bound).min(bound),
-                bound,
-            };
+            let bound = gershgorin_into(a, &mut s.dinv)?;
+            s.rho = (s.rho * bound / s.bound).min(bound);
+            s.bound = bound;
         }
         Ok(())
     }
 
-    /// z = B r, one V-cycle from zero, with `a` the finest operator.
-    pub fn apply(&mut self, a: &Csr, r: &[f64], z: &mut [f64]) {
-        if self.levels.is_empty() {
-            z.copy_from_slice(r);
-            self.coarse.precondition_in_place(z, 1);
-            return;
-        }
-        self.work[0].b.copy_from_slice(r);
+    /// z = B r, one V-cycle from zero, with `a` the finest operator and
+    /// `work` sized by [`Workspace::fit`] for this hierarchy.
+    fn apply(&mut self, a: &Csr, work: &mut [Work], r: &[f64], z: &mut [f64]) {
         cycle(
             0,
             a,
             &self.levels,
             &self.smoothers,
             &mut self.coarse,
-            &mut self.work,
+            r,
+            z,
+            work,
         );
-        z.copy_from_slice(&self.work[0].x);
     }
 }
 
-/// The V-cycle from level `l` down: `work[l].b` in, `work[l].x` out.
+/// The V-cycle from level `l` down, for the right-hand side `b` of level l
+/// into `out`. `work` holds the work sets of levels l, l + 1, …: level
+/// l + 1's right-hand side and correction are in `work[0]`, so each level
+/// reads and writes its own vectors and its caller's only.
+#[allow(clippy::too_many_arguments)]
 fn cycle(
     l: usize,
     a_fine: &Csr,
     levels: &[Level],
     smoothers: &[Smoother],
     coarse: &mut Cholesky,
+    b: &[f64],
+    out: &mut [f64],
     work: &mut [Work],
 ) {
     if l == levels.len() {
-        let w = &mut work[l];
-        w.x.copy_from_slice(&w.b);
-        coarse.precondition_in_place(&mut w.x, 1);
+        out.copy_from_slice(b);
+        coarse.precondition_in_place(out, 1);
         return;
     }
     let a = if l == 0 {
@@ -636,23 +723,24 @@ fn cycle(
     } else {
         &levels[l - 1].coarse
     };
-    {
-        let w = &mut work[l];
-        w.x.iter_mut().for_each(|x| *x = 0.0);
-        chebyshev(a, &smoothers[l], w, true);
-        let Work { x, b, r, .. } = w;
-        residual(a, b, x, r);
-    }
-    {
-        let (fine, below) = work.split_at_mut(l + 1);
-        levels[l].r.spmv(&fine[l].r, &mut below[0].b);
-    }
-    cycle(l + 1, a_fine, levels, smoothers, coarse, work);
-    let (fine, below) = work.split_at_mut(l + 1);
-    let w = &mut fine[l];
-    let xc = &below[0].x;
+    let (w, below) = work
+        .split_first_mut()
+        .expect("a work set per level above the coarsest");
+    pre_smooth(a, &smoothers[l], b, &mut w.x, &mut w.d);
+    residual(a, b, &w.x, &mut w.r);
+    levels[l].r.spmv(&w.r, &mut w.coarse_b);
+    cycle(
+        l + 1,
+        a_fine,
+        levels,
+        smoothers,
+        coarse,
+        &w.coarse_b,
+        &mut w.coarse_x,
+        below,
+    );
     // x += P x_c
-    let p = &levels[l].p;
+    let (p, xc) = (&levels[l].p, &w.coarse_x);
     w.x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xs)| {
         for (k, xi) in xs.iter_mut().enumerate() {
             let (idx, val) = p.row(c * CHUNK + k);
@@ -663,7 +751,7 @@ fn cycle(
                 .sum::<f64>();
         }
     });
-    chebyshev(a, &smoothers[l], w, false);
+    post_smooth(a, &smoothers[l], b, &mut w.x, &mut w.d, out);
 }
 
 /// r = b − A x.
@@ -682,41 +770,74 @@ fn residual(a: &Csr, b: &[f64], x: &[f64], r: &mut [f64]) {
     });
 }
 
-/// Chebyshev iteration (Saad, *Iterative Methods for Sparse Linear Systems*,
-/// Alg. 12.1) for A x = b preconditioned by D⁻¹, on the interval [ρ/30, ρ] of
-/// D⁻¹A's spectrum, [`CHEBYSHEV_DEGREE`] steps from `w.x` (known zero when
-/// `from_zero`, which saves one product). Each step is one fused pass that
-/// forms the preconditioned residual and the new direction d, and one that
-/// adds d to x.
-fn chebyshev(a: &Csr, s: &Smoother, w: &mut Work, from_zero: bool) {
+/// The coefficients (c1, c2) of Chebyshev step k (Saad, *Iterative Methods
+/// for Sparse Linear Systems*, Alg. 12.1) for A x = b preconditioned by D⁻¹
+/// on the interval [ρ/30, ρ] of D⁻¹A's spectrum: d ← c1 d + c2 D⁻¹(b − A x),
+/// x ← x + d. `rho_old` carries the recurrence from step to step.
+fn chebyshev_step(s: &Smoother, k: usize, rho_old: &mut f64) -> (f64, f64) {
     let (lo, hi) = (s.rho / 30.0, s.rho);
     let theta = 0.5 * (hi + lo);
     let delta = 0.5 * (hi - lo);
     let sigma = theta / delta;
-    let mut rho_old = 1.0 / sigma;
-    let Work { x, b, d, .. } = w;
-    let dinv = &s.dinv;
-    // d = D⁻¹ (b − A x) / θ
-    if from_zero {
-        x.par_iter_mut()
-            .zip(b.par_iter().zip(dinv.par_iter()))
-            .with_min_len(CHUNK)
-            .for_each(|(xi, (bi, di))| *xi = di * bi / theta);
-        if CHEBYSHEV_DEGREE > 1 {
-            d.copy_from_slice(x);
-        }
-    } else {
-        smooth_step(a, dinv, b, x, d, 0.0, 1.0 / theta);
-        add_into(x, d);
+    if k == 0 {
+        *rho_old = 1.0 / sigma;
+        return (0.0, 1.0 / theta);
     }
-    // empty for degree 1 (damped Jacobi)
+    let rho = 1.0 / (2.0 * sigma - *rho_old);
+    let c = (rho * *rho_old, 2.0 * rho / delta);
+    *rho_old = rho;
+    c
+}
+
+/// The pre-smoother: [`CHEBYSHEV_DEGREE`] Chebyshev steps from x = 0 into
+/// `x`. The first needs no product with A (x = D⁻¹ b / θ).
+fn pre_smooth(a: &Csr, s: &Smoother, b: &[f64], x: &mut [f64], d: &mut [f64]) {
+    let mut rho_old = 0.0;
+    let (_, c2) = chebyshev_step(s, 0, &mut rho_old);
+    x.par_iter_mut()
+        .zip(b.par_iter().zip(s.dinv.par_iter()))
+        .with_min_len(CHUNK)
+        .for_each(|(xi, (bi, di))| *xi = c2 * di * bi);
+    if CHEBYSHEV_DEGREE > 1 {
+        d.copy_from_slice(x);
+    }
+    // empty at degree 1 (damped Jacobi)
     #[allow(clippy::reversed_empty_ranges)]
-    for _ in 1..CHEBYSHEV_DEGREE {
-        let rho = 1.0 / (2.0 * sigma - rho_old);
-        smooth_step(a, dinv, b, x, d, rho * rho_old, 2.0 * rho / delta);
+    for k in 1..CHEBYSHEV_DEGREE {
+        let (c1, c2) = chebyshev_step(s, k, &mut rho_old);
+        smooth_step(a, &s.dinv, b, x, d, c1, c2);
         add_into(x, d);
-        rho_old = rho;
     }
+}
+
+/// The post-smoother: [`CHEBYSHEV_DEGREE`] Chebyshev steps from `x`, the
+/// last one written to `out` (out = x + d in the pass that forms d, so at
+/// degree 1 it is one pass over A and no direction is stored).
+fn post_smooth(a: &Csr, s: &Smoother, b: &[f64], x: &mut [f64], d: &mut [f64], out: &mut [f64]) {
+    let mut rho_old = 0.0;
+    // empty at degree 1 (damped Jacobi)
+    #[allow(clippy::reversed_empty_ranges)]
+    for k in 0..CHEBYSHEV_DEGREE - 1 {
+        let (c1, c2) = chebyshev_step(s, k, &mut rho_old);
+        smooth_step(a, &s.dinv, b, x, d, c1, c2);
+        add_into(x, d);
+    }
+    let (c1, c2) = chebyshev_step(s, CHEBYSHEV_DEGREE - 1, &mut rho_old);
+    let (x, d, dinv) = (&*x, &*d, &s.dinv);
+    out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, os)| {
+        for (k, oi) in os.iter_mut().enumerate() {
+            let i = c * CHUNK + k;
+            let (idx, val) = a.row(i);
+            let ax: f64 = idx.iter().zip(val).map(|(&j, &v)| v * x[j as usize]).sum();
+            let r = dinv[i] * (b[i] - ax);
+            let di = if c1 == 0.0 {
+                c2 * r
+            } else {
+                c1 * d[i] + c2 * r
+            };
+            *oi = x[i] + di;
+        }
+    });
 }
 
 /// d = c1 d + c2 D⁻¹ (b − A x), one pass over A.
@@ -754,26 +875,25 @@ pub enum CgFailure {
 pub fn pcg(
     a: &Csr,
     h: &mut Hierarchy,
+    ws: &mut Workspace,
     b: &[f64],
     x: &mut [f64],
     target: f64,
     max_iterations: usize,
 ) -> Result<usize, CgFailure> {
-    let n = a.rows;
-    let mut r = vec![0.0; n];
-    residual(a, b, x, &mut r);
-    let mut norm = dot(&r, &r).sqrt();
+    ws.fit(&h.sizes());
+    let Workspace { cg, levels } = ws;
+    let CgWork { r, z, p, q } = cg;
+    residual(a, b, x, r);
+    let mut norm = dot(r, r).sqrt();
     if norm <= target {
         return Ok(0);
     }
-    let mut z = vec![0.0; n];
-    h.apply(a, &r, &mut z);
-    let mut p = z.clone();
-    let mut rz = dot(&r, &z);
-    let mut q = vec![0.0; n];
+    h.apply(a, levels, r, z);
+    p.copy_from_slice(z);
+    let mut rz = dot(r, z);
     for it in 1..=max_iterations {
-        a.spmv(&p, &mut q);
-        let pq = dot(&p, &q);
+        let pq = a.spmv_dot(p, q);
         if !(pq.is_finite() && pq > 0.0 && rz.is_finite() && rz > 0.0) {
             return Err(CgFailure::Breakdown { iteration: it });
         }
@@ -799,8 +919,8 @@ pub fn pcg(
         if norm <= target {
             return Ok(it);
         }
-        h.apply(a, &r, &mut z);
-        let rz_new = dot(&r, &z);
+        h.apply(a, levels, r, z);
+        let rz_new = dot(r, z);
         let beta = rz_new / rz;
         rz = rz_new;
         p.par_iter_mut()
@@ -886,7 +1006,16 @@ mod tests {
                 a.spmv(&xs, &mut b);
                 let mut x = vec![0.0; n * n];
                 let target = 1e-10 * dot(&b, &b).sqrt();
-                let used = pcg(&a, &mut h, &b, &mut x, target, 200).unwrap();
+                let used = pcg(
+                    &a,
+                    &mut h,
+                    &mut Workspace::default(),
+                    &b,
+                    &mut x,
+                    target,
+                    200,
+                )
+                .unwrap();
                 let err = xs
                     .iter()
                     .zip(&x)
@@ -909,7 +1038,18 @@ mod tests {
         a.spmv(&xs, &mut b);
         let mut x = xs.clone();
         let target = 1e-10 * dot(&b, &b).sqrt();
-        assert_eq!(pcg(&a, &mut h, &b, &mut x, target, 10), Ok(0));
+        assert_eq!(
+            pcg(
+                &a,
+                &mut h,
+                &mut Workspace::default(),
+                &b,
+                &mut x,
+                target,
+                10
+            ),
+            Ok(0)
+        );
         assert_eq!(x, xs);
     }
 
@@ -940,7 +1080,8 @@ mod tests {
                 .install(|| {
                     let mut h = Hierarchy::build(&a, false).unwrap();
                     let mut x = vec![0.0; a.rows];
-                    let used = pcg(&a, &mut h, &b, &mut x, 1e-9, 100).unwrap();
+                    let used =
+                        pcg(&a, &mut h, &mut Workspace::default(), &b, &mut x, 1e-9, 100).unwrap();
                     (used, x.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
                 })
         };

@@ -187,6 +187,18 @@ pub const MG_RTOL: f64 = 1e-10;
 /// Multigrid-preconditioned CG iterations allowed before a solve fails.
 pub const MG_MAX_ITERATIONS: usize = 200;
 
+/// Vectors that every reduced system of a run uses in turn during its solve
+/// and that hold nothing between solves: the unknowns, the warm start kept
+/// for a retry, and multigrid's vectors. One for all systems, kept across
+/// iterations: at 10⁶ nodes a system's set is 80 MB, and fresh pages for it
+/// every solve cost time.
+#[derive(Default)]
+pub struct Workspace {
+    x: Vec<f64>,
+    start: Vec<f64>,
+    multigrid: amg::Workspace,
+}
+
 /// Which linear solver the reduced systems use.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LinearSolver {
@@ -689,6 +701,7 @@ impl ReducedSystem {
         lambda2: f64,
         uv: &[[f64; 2]],
         out: &mut [[f64; 2]],
+        ws: &mut Workspace,
     ) -> Result<(), LinearError> {
         let m = self.unknowns();
         if m == 0 {
@@ -696,16 +709,24 @@ impl ReducedSystem {
         }
         self.refill(asm, fixed, lambda2, uv);
         let columns = self.coords.len();
-        let mut x = vec![0.0; m * columns];
+        let Workspace {
+            x,
+            start,
+            multigrid,
+        } = ws;
+        x.resize(m * columns, 0.0);
         for (k, &c) in self.coords.iter().enumerate() {
-            for (ii, xi) in x[k * m..(k + 1) * m].iter_mut().enumerate() {
-                *xi = out[self.nodes_of(ii)[0]][c];
-            }
+            let (nodes, node_start) = (&self.nodes, &self.node_start);
+            x[k * m..(k + 1) * m]
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(4096)
+                .for_each(|(ii, xi)| *xi = out[nodes[node_start[ii]]][c]);
         }
         if self.is_multigrid() {
-            self.solve_multigrid(&mut x)?;
+            self.solve_multigrid(x, start, multigrid)?;
         } else {
-            self.solve_direct(&mut x)?;
+            self.solve_direct(x)?;
         }
         for (k, &c) in self.coords.iter().enumerate() {
             for (ii, r) in x[k * m..(k + 1) * m].iter().enumerate() {
@@ -862,7 +883,12 @@ impl ReducedSystem {
     }
 
     /// The multigrid path (see the type's doc for the upkeep rule).
-    fn solve_multigrid(&mut self, x: &mut [f64]) -> Result<(), LinearError> {
+    fn solve_multigrid(
+        &mut self,
+        x: &mut [f64],
+        start: &mut Vec<f64>,
+        ws: &mut amg::Workspace,
+    ) -> Result<(), LinearError> {
         let m = self.unknowns();
         let matrix = &self.matrix;
         let Method::Multigrid {
@@ -875,7 +901,8 @@ impl ReducedSystem {
         else {
             unreachable!("solve_multigrid on a direct system")
         };
-        let start = x.to_vec();
+        start.clear();
+        start.extend_from_slice(x);
         let mut retried = false;
         loop {
             let upkeep = if hierarchy.is_none() {
@@ -909,6 +936,7 @@ impl ReducedSystem {
                 match amg::pcg(
                     matrix,
                     h,
+                    ws,
                     b,
                     &mut x[cols],
                     MG_RTOL * bnorm,
@@ -951,7 +979,7 @@ impl ReducedSystem {
                         *safe = true;
                     }
                     *pending = Upkeep::Rebuild;
-                    x.copy_from_slice(&start);
+                    x.copy_from_slice(start);
                 }
                 Some(CgFailure::Breakdown { iteration }) => {
                     return Err(LinearError::Breakdown { iteration });

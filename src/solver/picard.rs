@@ -41,7 +41,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
-use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem};
+use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem, Workspace};
 use super::mesh::{Cell, CellState, Mesh, Topology, cell_state};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
@@ -206,6 +206,8 @@ pub struct Stepper<'a> {
     seams: Seams,
     asm: Assembly,
     systems: Vec<ReducedSystem>,
+    /// The systems' solves share one set of work vectors.
+    workspace: Workspace,
     eparams: ElementParams,
     /// The quality of the input mesh.
     pub initial: QualitySummary,
@@ -298,6 +300,7 @@ impl<'a> Stepper<'a> {
             seams,
             asm,
             systems,
+            workspace: Workspace::default(),
             eparams,
             initial,
             next: cur.clone(),
@@ -387,6 +390,7 @@ impl<'a> Stepper<'a> {
                 self.params.lambda2,
                 &self.cur,
                 &mut self.next,
+                &mut self.workspace,
             )?;
         }
         self.lap(|p| &mut p.linear);
