@@ -4,7 +4,7 @@
 use std::f64::consts::PI;
 
 use super::super::metric::MetricError;
-use super::{Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_jet};
+use super::{Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph};
 
 /// A surface of the built-in catalog.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -149,7 +149,8 @@ impl Surface for Builtin {
     }
     /// Closed forms of Eq. 14 where the surface has them (the test
     /// `closed_form_beltrami_differentials_match_the_jet` checks each against
-    /// the jet); the graphs use the jet, which costs them no trigonometry.
+    /// the general form on the jet); the graphs use their height's closed-form
+    /// derivatives in [`beltrami_of_graph`].
     ///
     /// Sines and cosines here are musl's (the `libm` crate): within 1 ulp
     /// like glibc's, and faster, with no rounding-mode save and restore; the
@@ -178,9 +179,7 @@ impl Surface for Builtin {
                 let s2 = 1.0 + rv * rv;
                 [0.0, rv * (s2 - r * rvv) / (r * s2 * s2)]
             }
-            Builtin::MonkeySaddle | Builtin::Table => {
-                return beltrami_of_jet(&self.jet(u, v), u, v);
-            }
+            Builtin::MonkeySaddle | Builtin::Table => beltrami_of_graph(&self.jet(u, v)),
         };
         if fg.iter().all(|x| x.is_finite()) {
             Ok(fg)
@@ -225,11 +224,20 @@ fn closed_form_jet(b: Builtin, u: f64, v: f64) -> Jet {
             // z = a tanh s, s = 80 (1/16 − du² − dv²)
             let (du, dv) = (u - 0.5, v - 0.5);
             let s = 80.0 * (1.0 / 16.0 - du * du - dv * dv);
-            // tanh s and sech² s from one expm1, accurate where tanh saturates
-            // (1 − tanh² would cancel there): m = e^{−2|s|} − 1.
-            let m = (-2.0 * s.abs()).exp_m1();
-            let t = (-m / (2.0 + m)).copysign(s);
-            let t1 = 4.0 * (1.0 + m) / ((2.0 + m) * (2.0 + m));
+            // tanh s and sech² s from one exponential e = e^{−2|s|}, accurate
+            // where tanh saturates (1 − tanh² would cancel there):
+            // tanh |s| = (1 − e)/(1 + e), sech² s = 4e/(1 + e)². Near the rim
+            // (2|s| ≤ 1) 1 − e would cancel, so there m = e − 1 comes from
+            // expm1; elsewhere exp is exact enough and costs a third as much.
+            let a2 = 2.0 * s.abs();
+            let (t, t1) = if a2 > 1.0 {
+                let e = (-a2).exp();
+                ((1.0 - e) / (1.0 + e), 4.0 * e / ((1.0 + e) * (1.0 + e)))
+            } else {
+                let m = (-a2).exp_m1();
+                (-m / (2.0 + m), 4.0 * (1.0 + m) / ((2.0 + m) * (2.0 + m)))
+            };
+            let t = t.copysign(s);
             let t2 = -2.0 * t * t1;
             let (su, sv, sss) = (-160.0 * du, -160.0 * dv, -160.0);
             Jet {

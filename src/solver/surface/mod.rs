@@ -182,6 +182,23 @@ pub fn beltrami_of_jet(jet: &Jet, u: f64, v: f64) -> Result<[f64; 2], MetricErro
         .map_err(|e| e.at(u, v))
 }
 
+/// (F, G) of Eq. 14 for a graph x = (u, v, f(u, v)), from the derivatives of
+/// its height in the jet: with W² = det h = 1 + f_u² + f_v² and
+/// h^{-1} = I − ∇f∇fᵀ/W², the terms in ∂W cancel and
+/// F = −f_u Q / W⁴, G = −f_v Q / W⁴, Q = (1 + f_v²) f_uu − 2 f_u f_v f_uv + (1 + f_u²) f_vv,
+/// that is ΔB x = 2H n with W · 2H = Q / W². One division and no square root,
+/// where the general form of [`metric_terms`] takes ten and one: the
+/// assembly asks for (F, G) at every quadrature point of every iteration.
+#[inline]
+pub fn beltrami_of_graph(jet: &Jet) -> [f64; 2] {
+    let (fu, fv) = (jet.xu[2], jet.xv[2]);
+    let (fuu, fuv, fvv) = (jet.xuu[2], jet.xuv[2], jet.xvv[2]);
+    let w2 = 1.0 + fu * fu + fv * fv;
+    let q = (1.0 + fv * fv) * fuu - 2.0 * fu * fv * fuv + (1.0 + fu * fu) * fvv;
+    let s = -q / (w2 * w2);
+    [fu * s, fv * s]
+}
+
 /// The gradient (z_u, z_v) of the height z(u, v) from a jet, used by the
 /// quadratic target metric (METHOD.md: h_quad = c [f_u², f_u f_v; f_u f_v, f_v²]
 /// for z = f(u, v)). For a graph it is exactly (f_u, f_v).
