@@ -4,7 +4,9 @@
 use std::f64::consts::PI;
 
 use super::super::metric::MetricError;
-use super::{Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph};
+use super::{
+    Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph, graph_beltrami,
+};
 
 /// A surface of the built-in catalog.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -179,7 +181,11 @@ impl Surface for Builtin {
                 let s2 = 1.0 + rv * rv;
                 [0.0, rv * (s2 - r * rvv) / (r * s2 * s2)]
             }
-            Builtin::MonkeySaddle | Builtin::Table => beltrami_of_graph(&self.jet(u, v)),
+            Builtin::MonkeySaddle => beltrami_of_graph(&self.jet(u, v)),
+            Builtin::Table => {
+                let [_, zu, zv, zuu, zuv, zvv] = table_height(u, v);
+                graph_beltrami(zu, zv, zuu, zuv, zvv)
+            }
         };
         if fg.iter().all(|x| x.is_finite()) {
             Ok(fg)
@@ -198,6 +204,38 @@ impl Surface for Builtin {
             explicit: self.is_explicit(),
         }
     }
+}
+
+/// The table's height z = a tanh s, s = 80 (1/16 − du² − dv²), and its
+/// derivatives [z, z_u, z_v, z_uu, z_uv, z_vv].
+#[inline]
+fn table_height(u: f64, v: f64) -> [f64; 6] {
+    let (du, dv) = (u - 0.5, v - 0.5);
+    let s = 80.0 * (1.0 / 16.0 - du * du - dv * dv);
+    // tanh s and sech² s from one exponential e = e^{−2|s|}, accurate
+    // where tanh saturates (1 − tanh² would cancel there):
+    // tanh |s| = (1 − e)/(1 + e), sech² s = 4e/(1 + e)². Near the rim
+    // (2|s| ≤ 1) 1 − e would cancel, so there m = e − 1 comes from
+    // expm1; elsewhere exp is exact enough and costs a third as much.
+    let a2 = 2.0 * s.abs();
+    let (t, t1) = if a2 > 1.0 {
+        let e = (-a2).exp();
+        ((1.0 - e) / (1.0 + e), 4.0 * e / ((1.0 + e) * (1.0 + e)))
+    } else {
+        let m = (-a2).exp_m1();
+        (-m / (2.0 + m), 4.0 * (1.0 + m) / ((2.0 + m) * (2.0 + m)))
+    };
+    let t = t.copysign(s);
+    let t2 = -2.0 * t * t1;
+    let (su, sv, sss) = (-160.0 * du, -160.0 * dv, -160.0);
+    [
+        TABLE_A * t,
+        TABLE_A * t1 * su,
+        TABLE_A * t1 * sv,
+        TABLE_A * (t2 * su * su + t1 * sss),
+        TABLE_A * t2 * su * sv,
+        TABLE_A * (t2 * sv * sv + t1 * sss),
+    ]
 }
 
 /// x and its first and second derivatives for a catalog surface, by hand.
@@ -221,32 +259,14 @@ fn closed_form_jet(b: Builtin, u: f64, v: f64) -> Jet {
             xvv: O,
         },
         Builtin::Table => {
-            // z = a tanh s, s = 80 (1/16 − du² − dv²)
-            let (du, dv) = (u - 0.5, v - 0.5);
-            let s = 80.0 * (1.0 / 16.0 - du * du - dv * dv);
-            // tanh s and sech² s from one exponential e = e^{−2|s|}, accurate
-            // where tanh saturates (1 − tanh² would cancel there):
-            // tanh |s| = (1 − e)/(1 + e), sech² s = 4e/(1 + e)². Near the rim
-            // (2|s| ≤ 1) 1 − e would cancel, so there m = e − 1 comes from
-            // expm1; elsewhere exp is exact enough and costs a third as much.
-            let a2 = 2.0 * s.abs();
-            let (t, t1) = if a2 > 1.0 {
-                let e = (-a2).exp();
-                ((1.0 - e) / (1.0 + e), 4.0 * e / ((1.0 + e) * (1.0 + e)))
-            } else {
-                let m = (-a2).exp_m1();
-                (-m / (2.0 + m), 4.0 * (1.0 + m) / ((2.0 + m) * (2.0 + m)))
-            };
-            let t = t.copysign(s);
-            let t2 = -2.0 * t * t1;
-            let (su, sv, sss) = (-160.0 * du, -160.0 * dv, -160.0);
+            let [z, zu, zv, zuu, zuv, zvv] = table_height(u, v);
             Jet {
-                x: [u, v, TABLE_A * t],
-                xu: [1.0, 0.0, TABLE_A * t1 * su],
-                xv: [0.0, 1.0, TABLE_A * t1 * sv],
-                xuu: [0.0, 0.0, TABLE_A * (t2 * su * su + t1 * sss)],
-                xuv: [0.0, 0.0, TABLE_A * t2 * su * sv],
-                xvv: [0.0, 0.0, TABLE_A * (t2 * sv * sv + t1 * sss)],
+                x: [u, v, z],
+                xu: [1.0, 0.0, zu],
+                xv: [0.0, 1.0, zv],
+                xuu: [0.0, 0.0, zuu],
+                xuv: [0.0, 0.0, zuv],
+                xvv: [0.0, 0.0, zvv],
             }
         }
         Builtin::Corrugated => {

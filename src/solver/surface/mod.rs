@@ -191,8 +191,12 @@ pub fn beltrami_of_jet(jet: &Jet, u: f64, v: f64) -> Result<[f64; 2], MetricErro
 /// assembly asks for (F, G) at every quadrature point of every iteration.
 #[inline]
 pub fn beltrami_of_graph(jet: &Jet) -> [f64; 2] {
-    let (fu, fv) = (jet.xu[2], jet.xv[2]);
-    let (fuu, fuv, fvv) = (jet.xuu[2], jet.xuv[2], jet.xvv[2]);
+    graph_beltrami(jet.xu[2], jet.xv[2], jet.xuu[2], jet.xuv[2], jet.xvv[2])
+}
+
+/// [`beltrami_of_graph`] from the height's derivatives themselves.
+#[inline]
+pub fn graph_beltrami(fu: f64, fv: f64, fuu: f64, fuv: f64, fvv: f64) -> [f64; 2] {
     let w2 = 1.0 + fu * fu + fv * fv;
     let q = (1.0 + fv * fv) * fuu - 2.0 * fu * fv * fuv + (1.0 + fu * fu) * fvv;
     let s = -q / (w2 * w2);
