@@ -10,11 +10,19 @@
 //!
 //! The sparsity pattern (compressed rows over all nodes) and each cell's slots
 //! in it are built once; every iteration refills the values in place. Cells
-//! are greedily coloured so that no two cells of one colour share a node; the
-//! cells of a colour are assembled in parallel (rayon), colours one after the
-//! other. Each matrix entry therefore receives its contributions in the same
-//! order whatever the number of threads, and the result is bit-for-bit
-//! independent of the thread count.
+//! are cut into blocks of consecutive cells, and the blocks greedily
+//! coloured so that no two blocks of one colour share a node; the blocks of a
+//! colour are assembled in parallel (rayon), each by one thread in cell
+//! order, colours one after the other. Each matrix entry therefore receives
+//! its contributions in the same order whatever the number of threads, and
+//! the result is bit-for-bit independent of the thread count.
+//!
+//! Blocks rather than single cells, because the values are far larger than
+//! the caches at 10⁶ nodes: a colour of single cells touches every row of K,
+//! so four colours of a quad grid stream K four times an iteration, where a
+//! block's cells share their rows while they are in cache. Where the cells'
+//! numbering is not local (a block would then share nodes with too many
+//! others), each block is one cell: the classic cell colouring.
 
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 
@@ -237,8 +245,21 @@ fn gather<const K: usize>(uv: &[[f64; 2]], nodes: &[usize]) -> [[f64; 2]; K] {
 
 /// Stride of the per-cell slot table (room for a 4 × 4 element matrix).
 const SLOT_STRIDE: usize = 16;
-/// Colours at most; cells that would need more are assembled one by one.
+/// Colours at most; blocks that would need more are assembled one by one.
 const MAX_COLOURS: usize = 64;
+/// Colours of blocks at most, so that a colour has blocks for every thread
+/// (at least [`BLOCKS_MIN`] / 32 on average). Measured: quad grids numbered
+/// row by row need two to four, the Delaunay generator's triangles ten to
+/// fifteen, even a random numbering seven (a block's cells then touch few
+/// of the nodes); a mesh where every block shares a node (a fan) needs one
+/// colour a block, and its cells are coloured one by one.
+const MAX_BLOCK_COLOURS: usize = 32;
+/// Cells per block at most: four rows of a 1000-wide quad grid, whose
+/// entries of K (about 300 KB) stay in cache while the block is assembled.
+const BLOCK_CELLS_MAX: usize = 4096;
+/// Blocks per mesh at least (where the mesh has as many cells), so that a
+/// colour has blocks enough for every thread.
+const BLOCKS_MIN: usize = 256;
 
 /// The fixed sparsity pattern of K (compressed rows over all nodes, columns
 /// sorted), each cell's slots in it, the cell colouring, and the values.
@@ -252,7 +273,8 @@ pub struct Assembly {
     /// f for both coordinates, one per node.
     rhs: [Vec<AtomicU64>; 2],
     slots: Vec<u32>,
-    colours: Vec<Vec<usize>>,
+    /// Cell ranges [start, end) of each colour; no two of a colour share a node.
+    colours: Vec<Vec<(u32, u32)>>,
     quadrature: Quadrature,
 }
 
@@ -373,43 +395,42 @@ impl Assembly {
             r.par_iter().for_each(|a| a.store(0, Relaxed));
         }
         let this = &*self;
+        let assemble_cell = |ci: usize| -> Result<(), AssemblyError> {
+            let cell = &cells[ci];
+            let nodes = cell.nodes();
+            let e = match cell {
+                Cell::Quad(_) => {
+                    let (cur, refv) = (gather(uv, nodes), gather(reference, nodes));
+                    match this.quadrature {
+                        Quadrature::Gauss2 => integrate(&QUAD_GAUSS2, &cur, &refv, surface, params),
+                        Quadrature::Gauss3 => integrate(&QUAD_GAUSS3, &cur, &refv, surface, params),
+                    }
+                }
+                Cell::Tri(_) => integrate(
+                    &TRI_RULE,
+                    &gather(uv, nodes),
+                    &gather(reference, nodes),
+                    surface,
+                    params,
+                ),
+            }
+            .map_err(|e| with_cell(e, ci))?;
+            let k = nodes.len();
+            let s = &this.slots[ci * SLOT_STRIDE..];
+            for a in 0..k {
+                for b in 0..k {
+                    add(&this.values[s[a * k + b] as usize], e.k[a][b]);
+                }
+                if params.driving {
+                    add(&this.rhs[0][nodes[a]], e.f[0][a]);
+                    add(&this.rhs[1][nodes[a]], e.f[1][a]);
+                }
+            }
+            Ok(())
+        };
         for colour in &this.colours {
-            colour.par_iter().try_for_each(|&ci| {
-                let cell = &cells[ci];
-                let nodes = cell.nodes();
-                let e = match cell {
-                    Cell::Quad(_) => {
-                        let (cur, refv) = (gather(uv, nodes), gather(reference, nodes));
-                        match this.quadrature {
-                            Quadrature::Gauss2 => {
-                                integrate(&QUAD_GAUSS2, &cur, &refv, surface, params)
-                            }
-                            Quadrature::Gauss3 => {
-                                integrate(&QUAD_GAUSS3, &cur, &refv, surface, params)
-                            }
-                        }
-                    }
-                    Cell::Tri(_) => integrate(
-                        &TRI_RULE,
-                        &gather(uv, nodes),
-                        &gather(reference, nodes),
-                        surface,
-                        params,
-                    ),
-                }
-                .map_err(|e| with_cell(e, ci))?;
-                let k = nodes.len();
-                let s = &this.slots[ci * SLOT_STRIDE..];
-                for a in 0..k {
-                    for b in 0..k {
-                        add(&this.values[s[a * k + b] as usize], e.k[a][b]);
-                    }
-                    if params.driving {
-                        add(&this.rhs[0][nodes[a]], e.f[0][a]);
-                        add(&this.rhs[1][nodes[a]], e.f[1][a]);
-                    }
-                }
-                Ok(())
+            colour.par_iter().try_for_each(|&(start, end)| {
+                (start as usize..end as usize).try_for_each(assemble_cell)
             })?;
         }
         Ok(())
@@ -455,30 +476,62 @@ fn with_cell(e: AssemblyError, cell: usize) -> AssemblyError {
     }
 }
 
-/// Greedy colouring: each cell takes the lowest colour not used by any cell
-/// that shares one of its nodes. Cells that would need more than
-/// [`MAX_COLOURS`] go to a last group of single-cell colours.
-fn colour_cells(cells: &[Cell], nodes: usize) -> Vec<Vec<usize>> {
+/// Block colouring (see the module doc): consecutive cells in blocks of
+/// `cells / BLOCKS_MIN` (at least one, at most [`BLOCK_CELLS_MAX`]), coloured
+/// greedily; where that needs more than [`MAX_BLOCK_COLOURS`] colours, the
+/// cells one by one. The block size depends on the mesh alone, never on the
+/// thread count.
+fn colour_cells(cells: &[Cell], nodes: usize) -> Vec<Vec<(u32, u32)>> {
+    assert!(
+        cells.len() < u32::MAX as usize,
+        "too many cells for 32-bit ranges"
+    );
+    let block = (cells.len() / BLOCKS_MIN).clamp(1, BLOCK_CELLS_MAX);
+    if block > 1
+        && let Some(colours) = colour_blocks(cells, nodes, block)
+    {
+        return colours;
+    }
+    colour_blocks(cells, nodes, 1).unwrap_or_else(|| unreachable!("cells always colour"))
+}
+
+/// Greedy colouring of blocks of `block` consecutive cells: each takes the
+/// lowest colour not used by any block that shares one of its nodes. With
+/// `block` = 1, cells that would need more than [`MAX_COLOURS`] colours go
+/// to a last group of single-cell colours; larger blocks that would need
+/// more than [`MAX_BLOCK_COLOURS`] return None (the numbering is not local
+/// enough for blocks).
+fn colour_blocks(cells: &[Cell], nodes: usize, block: usize) -> Option<Vec<Vec<(u32, u32)>>> {
     let mut used = vec![0u64; nodes];
-    let mut colours: Vec<Vec<usize>> = vec![];
+    let mut colours: Vec<Vec<(u32, u32)>> = vec![];
     let mut overflow = vec![];
-    for (ci, c) in cells.iter().enumerate() {
-        let mask = c.nodes().iter().fold(0u64, |m, &a| m | used[a]);
+    for start in (0..cells.len()).step_by(block) {
+        let range = start..(start + block).min(cells.len());
+        let touched = || {
+            cells[range.clone()]
+                .iter()
+                .flat_map(|c| c.nodes().iter().copied())
+        };
+        let mask = touched().fold(0u64, |m, a| m | used[a]);
         let k = (!mask).trailing_zeros() as usize;
+        let span = (range.start as u32, range.end as u32);
+        if block > 1 && k >= MAX_BLOCK_COLOURS {
+            return None;
+        }
         if k >= MAX_COLOURS {
-            overflow.push(ci);
+            overflow.push(vec![span]);
             continue;
         }
-        for &a in c.nodes() {
+        for a in touched() {
             used[a] |= 1 << k;
         }
         if colours.len() <= k {
             colours.resize(k + 1, vec![]);
         }
-        colours[k].push(ci);
+        colours[k].push(span);
     }
-    colours.extend(overflow.into_iter().map(|c| vec![c]));
-    colours
+    colours.extend(overflow);
+    Some(colours)
 }
 
 #[cfg(test)]
@@ -701,22 +754,77 @@ mod tests {
         assert_eq!(run(1), run(4));
     }
 
-    #[test]
-    fn colouring_separates_cells_sharing_nodes() {
-        let mesh = grid(8, 6, Domain::new(0.0, 1.0, 0.0, 1.0), true);
-        let colours = colour_cells(&mesh.cells, mesh.uv.len());
+    /// Every cell is in exactly one block of one colour, and no two blocks
+    /// of a colour share a node (cells of one block may).
+    fn check_colouring(mesh: &Mesh, colours: &[Vec<(u32, u32)>]) {
         let mut seen = vec![false; mesh.cells.len()];
-        for c in &colours {
-            let mut touched = vec![false; mesh.uv.len()];
-            for &ci in c {
-                assert!(!seen[ci]);
-                seen[ci] = true;
-                for &a in mesh.cells[ci].nodes() {
-                    assert!(!touched[a], "colour shares node {a}");
-                    touched[a] = true;
+        for c in colours {
+            let mut owner = vec![usize::MAX; mesh.uv.len()];
+            for (k, &(start, end)) in c.iter().enumerate() {
+                for ci in start as usize..end as usize {
+                    assert!(!seen[ci]);
+                    seen[ci] = true;
+                    for &a in mesh.cells[ci].nodes() {
+                        assert!(
+                            owner[a] == usize::MAX || owner[a] == k,
+                            "colour shares node {a}"
+                        );
+                        owner[a] = k;
+                    }
                 }
             }
         }
         assert!(seen.iter().all(|&s| s));
+    }
+
+    #[test]
+    fn colouring_separates_cells_sharing_nodes() {
+        let d = Domain::new(0.0, 1.0, 0.0, 1.0);
+        // few cells: one cell a block
+        let small = grid(8, 6, d, true);
+        let colours = colour_cells(&small.cells, small.uv.len());
+        check_colouring(&small, &colours);
+        assert!(colours.iter().flatten().all(|&(a, b)| b == a + 1));
+        // a grid numbered row by row: blocks of consecutive cells, few colours
+        let quads = grid(80, 60, d, false);
+        let colours = colour_cells(&quads.cells, quads.uv.len());
+        check_colouring(&quads, &colours);
+        let block = quads.cells.len() / BLOCKS_MIN;
+        assert!(block > 1);
+        assert!(
+            colours
+                .iter()
+                .flatten()
+                .all(|&(a, b)| b - a <= block as u32)
+        );
+        assert!(colours.len() <= 4, "{} colours", colours.len());
+        // the same cells numbered at random: blocks of scattered cells
+        let n = quads.cells.len();
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&k| (k as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40);
+        let mut scattered = quads.clone();
+        scattered.cells = order.iter().map(|&k| quads.cells[k]).collect();
+        check_colouring(&scattered, &colours_of(&scattered));
+        // a fan of triangles around one node: every block shares it, so
+        // blocks would need a colour each; cells go one by one (and past
+        // MAX_COLOURS, each cell is its own colour)
+        let m = 600;
+        let mut uv = vec![[0.5, 0.5]];
+        uv.extend((0..m).map(|k| {
+            let t = std::f64::consts::TAU * k as f64 / m as f64;
+            [0.5 + 0.4 * t.cos(), 0.5 + 0.4 * t.sin()]
+        }));
+        let cells = (0..m)
+            .map(|k| Cell::Tri([0, 1 + k, 1 + (k + 1) % m]))
+            .collect();
+        let fan = Mesh::new(uv, cells);
+        let colours = colours_of(&fan);
+        check_colouring(&fan, &colours);
+        assert!(colours.iter().flatten().all(|&(a, b)| b == a + 1));
+        assert_eq!(colours.len(), m);
+    }
+
+    fn colours_of(mesh: &Mesh) -> Vec<Vec<(u32, u32)>> {
+        colour_cells(&mesh.cells, mesh.uv.len())
     }
 }
