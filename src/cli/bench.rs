@@ -4,7 +4,9 @@
 use super::input::{load_surface, parallelism};
 use super::{BenchArgs, CliError};
 use crate::solver::generate::GenerateSpec;
-use crate::solver::{self, NoProgress, Params, StopRule};
+use std::time::Instant;
+
+use crate::solver::{self, Control, IterationInfo, Params, StopRule};
 
 /// Peak resident memory of this process so far (VmHWM of /proc/self/status),
 /// in MiB; None where the file does not exist.
@@ -24,7 +26,7 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
     };
     let parallelism = parallelism(args.threads);
     println!(
-        "{:>9} {:>9} {:>5} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} | {:>8} {:>9} {:>8} {:>9}",
+        "{:>9} {:>9} {:>5} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} | {:>8} {:>9} {:>8} {:>9}",
         "nodes",
         "cells",
         "iters",
@@ -34,6 +36,8 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
         "fold",
         "quality",
         "total",
+        "first",
+        "then",
         "setup_s",
         "total_s",
         "cg/solve",
@@ -42,13 +46,20 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
     for spec in &args.generate {
         let spec = GenerateSpec::parse(spec).map_err(CliError::input)?;
         let mesh = spec.generate(&surface.domain()).map_err(CliError::input)?;
+        // the end of every iteration, to tell the first (which sets the
+        // linear solver up and starts CG cold) from the ones after it
+        let mut ends: Vec<Instant> = Vec::with_capacity(args.iterations);
+        let mut progress = |_: &IterationInfo| {
+            ends.push(Instant::now());
+            Control::Continue
+        };
         let adapted = solver::adapt_owned(
             mesh,
             surface.as_ref(),
             &params,
             parallelism,
             args.linear_solver.into(),
-            &mut NoProgress,
+            &mut progress,
         )
         .map_err(|e| CliError::Failure(e.to_string()))?;
         let r = &adapted.report;
@@ -56,8 +67,15 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
         let per = |s: f64| 1e3 * s / r.iterations.max(1) as f64;
         let linear = r.solver.linear;
         let total = p.target_metric + p.assembly + p.linear + p.fold_guard + p.quality;
+        let (first, then) = match (ends.first(), ends.last()) {
+            (Some(a), Some(b)) if ends.len() > 1 => {
+                let later = (*b - *a).as_secs_f64();
+                (total - later, later / (ends.len() - 1) as f64)
+            }
+            _ => (total, f64::NAN),
+        };
         println!(
-            "{:>9} {:>9} {:>5} | {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} | {:>8.2} {:>9.2} {:>8.1} {:>9.0}",
+            "{:>9} {:>9} {:>5} | {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} {:>8.1} | {:>8.1} {:>8.1} | {:>8.2} {:>9.2} {:>8.1} {:>9.0}",
             r.nodes,
             r.cells,
             r.iterations,
@@ -67,6 +85,8 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
             per(p.fold_guard),
             per(p.quality),
             per(total),
+            1e3 * first,
+            1e3 * then,
             p.setup,
             r.seconds,
             linear.cg_iterations as f64 / linear.cg_solves.max(1) as f64,
@@ -74,7 +94,7 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
         );
     }
     println!(
-        "(phases in ms per iteration; peak_MiB is the process's peak so far, so run one size per process for a clean figure)"
+        "(phases in ms per iteration, their mean over all; first: the first iteration, ms, which sets the linear solver up and starts CG from the input; then: the mean of each later one, ms; peak_MiB is the process's peak so far, so run one size per process for a clean figure)"
     );
     Ok(())
 }
