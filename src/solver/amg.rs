@@ -82,12 +82,18 @@ impl Csr {
         (&self.idx[r.clone()], &self.val[r])
     }
 
+    /// Row i of A times x.
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let (idx, val) = self.row(i);
+        idx.iter().zip(val).map(|(&j, &a)| a * x[j as usize]).sum()
+    }
+
     /// y = A x.
     pub fn spmv(&self, x: &[f64], y: &mut [f64]) {
         y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ys)| {
             for (k, yi) in ys.iter_mut().enumerate() {
-                let (idx, val) = self.row(c * CHUNK + k);
-                *yi = idx.iter().zip(val).map(|(&j, &a)| a * x[j as usize]).sum();
+                *yi = self.row_dot(c * CHUNK + k, x);
             }
         });
     }
@@ -101,8 +107,7 @@ impl Csr {
                 let mut sum = 0.0;
                 for (k, yi) in ys.iter_mut().enumerate() {
                     let i = c * CHUNK + k;
-                    let (idx, val) = self.row(i);
-                    *yi = idx.iter().zip(val).map(|(&j, &a)| a * x[j as usize]).sum();
+                    *yi = self.row_dot(i, x);
                     sum += x[i] * *yi;
                 }
                 sum
@@ -743,12 +748,7 @@ fn cycle(
     let (p, xc) = (&levels[l].p, &w.coarse_x);
     w.x.par_chunks_mut(CHUNK).enumerate().for_each(|(c, xs)| {
         for (k, xi) in xs.iter_mut().enumerate() {
-            let (idx, val) = p.row(c * CHUNK + k);
-            *xi += idx
-                .iter()
-                .zip(val)
-                .map(|(&j, &v)| v * xc[j as usize])
-                .sum::<f64>();
+            *xi += p.row_dot(c * CHUNK + k, xc);
         }
     });
     post_smooth(a, &smoothers[l], b, &mut w.x, &mut w.d, out);
@@ -759,13 +759,7 @@ fn residual(a: &Csr, b: &[f64], x: &[f64], r: &mut [f64]) {
     r.par_chunks_mut(CHUNK).enumerate().for_each(|(c, rs)| {
         for (k, ri) in rs.iter_mut().enumerate() {
             let i = c * CHUNK + k;
-            let (idx, val) = a.row(i);
-            *ri = b[i]
-                - idx
-                    .iter()
-                    .zip(val)
-                    .map(|(&j, &v)| v * x[j as usize])
-                    .sum::<f64>();
+            *ri = b[i] - a.row_dot(i, x);
         }
     });
 }
@@ -827,8 +821,7 @@ fn post_smooth(a: &Csr, s: &Smoother, b: &[f64], x: &mut [f64], d: &mut [f64], o
     out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, os)| {
         for (k, oi) in os.iter_mut().enumerate() {
             let i = c * CHUNK + k;
-            let (idx, val) = a.row(i);
-            let ax: f64 = idx.iter().zip(val).map(|(&j, &v)| v * x[j as usize]).sum();
+            let ax = a.row_dot(i, x);
             let r = dinv[i] * (b[i] - ax);
             let di = if c1 == 0.0 {
                 c2 * r
@@ -845,8 +838,7 @@ fn smooth_step(a: &Csr, dinv: &[f64], b: &[f64], x: &[f64], d: &mut [f64], c1: f
     d.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ds)| {
         for (k, di) in ds.iter_mut().enumerate() {
             let i = c * CHUNK + k;
-            let (idx, val) = a.row(i);
-            let ax: f64 = idx.iter().zip(val).map(|(&j, &v)| v * x[j as usize]).sum();
+            let ax = a.row_dot(i, x);
             let r = dinv[i] * (b[i] - ax);
             *di = if c1 == 0.0 { c2 * r } else { c1 * *di + c2 * r };
         }
@@ -938,6 +930,26 @@ pub fn pcg(
 mod tests {
     use super::*;
 
+    /// [`pcg`] with a workspace of its own.
+    fn pcg_fresh(
+        a: &Csr,
+        h: &mut Hierarchy,
+        b: &[f64],
+        x: &mut [f64],
+        target: f64,
+        max_iterations: usize,
+    ) -> Result<usize, CgFailure> {
+        pcg(
+            a,
+            h,
+            &mut Workspace::default(),
+            b,
+            x,
+            target,
+            max_iterations,
+        )
+    }
+
     /// The 5-point Laplacian on an n × n interior grid (Dirichlet around),
     /// with a smooth anisotropy `eps` in y.
     fn laplacian(n: usize, eps: f64) -> Csr {
@@ -1006,16 +1018,7 @@ mod tests {
                 a.spmv(&xs, &mut b);
                 let mut x = vec![0.0; n * n];
                 let target = 1e-10 * dot(&b, &b).sqrt();
-                let used = pcg(
-                    &a,
-                    &mut h,
-                    &mut Workspace::default(),
-                    &b,
-                    &mut x,
-                    target,
-                    200,
-                )
-                .unwrap();
+                let used = pcg_fresh(&a, &mut h, &b, &mut x, target, 200).unwrap();
                 let err = xs
                     .iter()
                     .zip(&x)
@@ -1038,18 +1041,7 @@ mod tests {
         a.spmv(&xs, &mut b);
         let mut x = xs.clone();
         let target = 1e-10 * dot(&b, &b).sqrt();
-        assert_eq!(
-            pcg(
-                &a,
-                &mut h,
-                &mut Workspace::default(),
-                &b,
-                &mut x,
-                target,
-                10
-            ),
-            Ok(0)
-        );
+        assert_eq!(pcg_fresh(&a, &mut h, &b, &mut x, target, 10), Ok(0));
         assert_eq!(x, xs);
     }
 
@@ -1080,8 +1072,7 @@ mod tests {
                 .install(|| {
                     let mut h = Hierarchy::build(&a, false).unwrap();
                     let mut x = vec![0.0; a.rows];
-                    let used =
-                        pcg(&a, &mut h, &mut Workspace::default(), &b, &mut x, 1e-9, 100).unwrap();
+                    let used = pcg_fresh(&a, &mut h, &b, &mut x, 1e-9, 100).unwrap();
                     (used, x.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
                 })
         };
