@@ -1,11 +1,11 @@
 //! `beltrami bench`: one table of where the time of a Picard iteration goes,
 //! for generated meshes of growing size.
 
+use std::time::Instant;
+
 use super::input::{load_surface, parallelism};
 use super::{BenchArgs, CliError};
 use crate::solver::generate::GenerateSpec;
-use std::time::Instant;
-
 use crate::solver::{self, Control, IterationInfo, Params, StopRule};
 
 /// Peak resident memory of this process so far (VmHWM of /proc/self/status),

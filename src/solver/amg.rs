@@ -543,7 +543,7 @@ struct CgWork {
 
 /// The vectors of [`pcg`] and of the V-cycle's levels. Their contents do not
 /// outlive a solve, so one workspace serves every system of a run in turn:
-/// at 10⁶ unknowns a set is 64 MB, which two systems need not hold twice,
+/// at 10⁶ unknowns a set is about 50 MB, which two systems need not hold twice,
 /// and kept from one solve to the next it costs no fresh pages.
 #[derive(Default)]
 pub struct Workspace {

@@ -190,8 +190,8 @@ pub const MG_MAX_ITERATIONS: usize = 200;
 /// Vectors that every reduced system of a run uses in turn during its solve
 /// and that hold nothing between solves: the unknowns, the warm start kept
 /// for a retry, and multigrid's vectors. One for all systems, kept across
-/// iterations: at 10⁶ nodes a system's set is 80 MB, and fresh pages for it
-/// every solve cost time.
+/// iterations: at 10⁶ nodes the set is about 66 MB, of which each solve
+/// used to allocate 48 MB afresh, and fresh pages cost time.
 #[derive(Default)]
 pub struct Workspace {
     x: Vec<f64>,
