@@ -216,6 +216,8 @@ pub struct Stepper<'a> {
     /// (zero before there were any), in f32: they only place the linear
     /// solves' starting point (see [`Stepper::solve_linear`]).
     steps: Vec<[[f32; 2]; 2]>,
+    /// Iterations taken so far (how many of `steps` are real).
+    taken: usize,
     next: Vec<[f64; 2]>,
     trial: Vec<[f64; 2]>,
     reference: Vec<[f64; 2]>,
@@ -305,6 +307,7 @@ impl<'a> Stepper<'a> {
             initial,
             next: cur.clone(),
             steps: vec![[[0.0; 2]; 2]; cur.len()],
+            taken: 0,
             // allocated on the first damped step (most runs take none)
             trial: Vec::new(),
             reference: Vec::with_capacity(cur.len()),
@@ -367,10 +370,22 @@ impl<'a> Stepper<'a> {
     /// (CG iterations over a run): corkscrew 101 × 51, 400 iterations, direct
     /// path, 2304 from a_k, 1671 from the linear extrapolation, 846 from this
     /// one (factorisations 39, 14, 7); table 317², 10 iterations, multigrid,
-    /// 207, 128, 95. The residual tolerance, not the start, decides the
-    /// accuracy. A coordinate that does not move has zero steps and starts
-    /// exactly where it is.
+    /// 207, 128, 95. After the first iteration there is one step only, and
+    /// the start is the linear extrapolation a_k + s_k (the quadratic one
+    /// with s_{k−1} = 0 would double the first step, the largest of a run):
+    /// CG iterations over 10 iterations, multigrid, table 317² 95 → 86 and
+    /// 1001² 56 → 45; the same on the direct path (corkscrew 101 × 51, 400
+    /// iterations, 848; Delaunay 2 × 10⁴ nodes, 20 iterations, 306 → 304).
+    /// The residual tolerance, not the start, decides the accuracy. A
+    /// coordinate that does not move has zero steps and starts exactly where
+    /// it is.
     pub fn solve_linear(&mut self) -> Result<(), SolveError> {
+        // a_k + 2 s_k − s_{k−1}; a_k + s_k while s_k is the only step
+        let (ws, wt) = if self.taken >= 2 {
+            (2.0, 1.0)
+        } else {
+            (1.0, 0.0)
+        };
         self.next
             .par_iter_mut()
             .zip(self.cur.par_iter().zip(&self.steps))
@@ -378,7 +393,7 @@ impl<'a> Stepper<'a> {
             .for_each(|(n, (c, [s, t]))| {
                 *n = std::array::from_fn(|i| {
                     // not c + 0, which would turn a −0 coordinate into +0
-                    let d = 2.0 * s[i] as f64 - t[i] as f64;
+                    let d = ws * s[i] as f64 - wt * t[i] as f64;
                     if d == 0.0 { c[i] } else { c[i] + d }
                 });
             });
@@ -455,6 +470,7 @@ impl<'a> Stepper<'a> {
                 d[0].hypot(d[1])
             })
             .reduce(|| 0.0, f64::max);
+        self.taken += 1;
         std::mem::swap(&mut self.cur, &mut self.next);
         std::mem::swap(&mut self.cell_states, &mut self.candidate_states);
         self.lap(|p| &mut p.fold_guard);
