@@ -681,10 +681,26 @@ impl Hierarchy {
     pub fn update_finest(&mut self, a: &Csr) -> Result<(), LinearError> {
         if let Some(s) = self.smoothers.first_mut() {
             let bound = gershgorin_into(a, &mut s.dinv)?;
+            self.set_finest_bound(bound);
+        }
+        Ok(())
+    }
+
+    /// The finest smoother's 1/a_ii, for a caller that writes the current
+    /// matrix's in the pass that refills it (then
+    /// [`Hierarchy::set_finest_bound`]; together they are
+    /// [`Hierarchy::update_finest`]). None without coarse levels.
+    pub fn finest_dinv_mut(&mut self) -> Option<&mut [f64]> {
+        self.smoothers.first_mut().map(|s| &mut s.dinv[..])
+    }
+
+    /// The Gershgorin bound max_i Σ_j |a_ij| / a_ii of the current matrix,
+    /// whose diagonal went to [`Hierarchy::finest_dinv_mut`]: ρ follows it.
+    pub fn set_finest_bound(&mut self, bound: f64) {
+        if let Some(s) = self.smoothers.first_mut() {
             s.rho = (s.rho * bound / s.bound).min(bound);
             s.bound = bound;
         }
-        Ok(())
     }
 
     /// z = B r, one V-cycle from zero, with `a` the finest operator and

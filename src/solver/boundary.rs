@@ -707,7 +707,7 @@ impl ReducedSystem {
         if m == 0 {
             return Ok(());
         }
-        self.refill(asm, fixed, lambda2, uv);
+        let finest_bound = self.refill(asm, fixed, lambda2, uv);
         let columns = self.coords.len();
         let Workspace {
             x,
@@ -724,7 +724,7 @@ impl ReducedSystem {
                 .for_each(|(ii, xi)| *xi = out[nodes[node_start[ii]]][c]);
         }
         if self.is_multigrid() {
-            self.solve_multigrid(x, start, multigrid)?;
+            self.solve_multigrid(x, start, multigrid, finest_bound)?;
         } else {
             self.solve_direct(x)?;
         }
@@ -742,14 +742,34 @@ impl ReducedSystem {
     /// right-hand sides −λ² f_f − K_fd a_d of every coordinate. With
     /// [`Refill::Rows`] both come from one pass over K's rows (a row's free
     /// entries go to the matrix, its fixed ones into the right-hand sides).
-    fn refill(&mut self, asm: &Assembly, fixed: &[bool], lambda2: f64, uv: &[[f64; 2]]) {
+    ///
+    /// With [`Refill::Rows`] and a multigrid hierarchy kept as it is, the
+    /// same pass writes 1/a_ii into the finest smoother and returns the
+    /// Gershgorin bound for [`Hierarchy::set_finest_bound`] (the matrix is
+    /// then read once, not twice); None when it did not.
+    fn refill(
+        &mut self,
+        asm: &Assembly,
+        fixed: &[bool],
+        lambda2: f64,
+        uv: &[[f64; 2]],
+    ) -> Option<Result<f64, LinearError>> {
         let matrix = &mut self.matrix;
         let (coords, nodes, node_start) = (&self.coords, &self.nodes, &self.node_start);
         let m = matrix.rows;
         match &self.refill {
             Refill::Rows => {
-                // blocks of rows, each writing its own part of the values and
-                // of every right-hand side column
+                let mut dinv = match &mut self.method {
+                    Method::Multigrid {
+                        hierarchy: Some(h),
+                        pending: Upkeep::Keep,
+                        ..
+                    } => h.finest_dinv_mut(),
+                    _ => None,
+                };
+                let smoother = dinv.is_some();
+                // blocks of rows, each writing its own part of the values, of
+                // every right-hand side column and of the smoother's diagonal
                 let mut columns: Vec<&mut [f64]> = self.rhs.chunks_exact_mut(m).collect();
                 let mut blocks = Vec::with_capacity(m / ROWS_PER_BLOCK + 1);
                 let mut rest = &mut matrix.val[..];
@@ -766,36 +786,79 @@ impl ReducedSystem {
                             head
                         })
                         .collect();
-                    blocks.push((r0..r1, block, rhs));
+                    let diag = dinv.as_mut().map(|d| {
+                        let (head, tail) = std::mem::take(d).split_at_mut(r1 - r0);
+                        *d = tail;
+                        head
+                    });
+                    blocks.push((r0..r1, block, rhs, diag));
                 }
                 let ptr = &matrix.ptr;
-                blocks.into_par_iter().for_each(|(rows, block, mut rhs)| {
-                    let mut out = block.iter_mut();
-                    for (local, ii) in rows.enumerate() {
-                        let i = nodes[ii];
-                        let mut b = [0.0; 2];
-                        for (k, &c) in coords.iter().enumerate() {
-                            b[k] -= lambda2 * asm.driving(c, i);
-                        }
-                        let mut written = 0;
-                        for s in asm.row_start[i]..asm.row_start[i + 1] {
-                            let j = asm.col[s] as usize;
-                            let v = asm.value(s);
-                            if fixed[j] {
-                                for (k, &c) in coords.iter().enumerate() {
-                                    b[k] -= v * uv[j][c];
+                // per block: the largest row bound and the first row whose
+                // diagonal is not positive and finite (as amg's Gershgorin pass)
+                let (bound, bad) = blocks
+                    .into_par_iter()
+                    .map(|(rows, block, mut rhs, mut diag)| {
+                        let mut out = block.iter_mut();
+                        let (mut bound, mut bad) = (0.0f64, None);
+                        for (local, ii) in rows.enumerate() {
+                            let i = nodes[ii];
+                            let mut b = [0.0; 2];
+                            for (k, &c) in coords.iter().enumerate() {
+                                b[k] -= lambda2 * asm.driving(c, i);
+                            }
+                            let mut written = 0;
+                            let (mut a_ii, mut row_abs) = (0.0, 0.0);
+                            for s in asm.row_start[i]..asm.row_start[i + 1] {
+                                let j = asm.col[s] as usize;
+                                let v = asm.value(s);
+                                if fixed[j] {
+                                    for (k, &c) in coords.iter().enumerate() {
+                                        b[k] -= v * uv[j][c];
+                                    }
+                                } else {
+                                    *out.next().expect("a reduced row as long as K's free part") =
+                                        v;
+                                    written += 1;
+                                    if smoother {
+                                        row_abs += v.abs();
+                                        if j == i {
+                                            a_ii = v;
+                                        }
+                                    }
                                 }
-                            } else {
-                                *out.next().expect("a reduced row as long as K's free part") = v;
-                                written += 1;
+                            }
+                            assert_eq!(written, ptr[ii + 1] - ptr[ii], "reduced row {ii} changed");
+                            for (k, col) in rhs.iter_mut().enumerate() {
+                                col[local] = b[k];
+                            }
+                            if let Some(d) = diag.as_mut() {
+                                if a_ii.is_finite() && a_ii > 0.0 {
+                                    d[local] = 1.0 / a_ii;
+                                    bound = bound.max(row_abs / a_ii);
+                                } else if bad.is_none() {
+                                    bad = Some(ii);
+                                }
                             }
                         }
-                        assert_eq!(written, ptr[ii + 1] - ptr[ii], "reduced row {ii} changed");
-                        for (k, col) in rhs.iter_mut().enumerate() {
-                            col[local] = b[k];
-                        }
+                        (bound, bad)
+                    })
+                    .reduce(
+                        || (0.0, None),
+                        |(r1, b1): (f64, Option<usize>), (r2, b2)| {
+                            (r1.max(r2), b1.into_iter().chain(b2).min())
+                        },
+                    );
+                if !smoother {
+                    return None;
+                }
+                Some(match bad {
+                    Some(pivot) => Err(LinearError::NotPositiveDefinite { pivot }),
+                    None if !bound.is_finite() => {
+                        Err(LinearError::NotPositiveDefinite { pivot: 0 })
                     }
-                });
+                    None => Ok(bound),
+                })
             }
             Refill::Summed { start, slots } => {
                 matrix
@@ -825,6 +888,7 @@ impl ReducedSystem {
                         *r = b;
                     });
                 }
+                None
             }
         }
     }
@@ -883,11 +947,13 @@ impl ReducedSystem {
     }
 
     /// The multigrid path (see the type's doc for the upkeep rule).
+    /// `finest_bound` is what [`ReducedSystem::refill`] returned.
     fn solve_multigrid(
         &mut self,
         x: &mut [f64],
         start: &mut Vec<f64>,
         ws: &mut amg::Workspace,
+        mut finest_bound: Option<Result<f64, LinearError>>,
     ) -> Result<(), LinearError> {
         let m = self.unknowns();
         let matrix = &self.matrix;
@@ -922,7 +988,11 @@ impl ReducedSystem {
                 Upkeep::Keep => {}
             }
             let h = hierarchy.as_mut().expect("built");
-            h.update_finest(matrix)?;
+            // the refill's pass already wrote the diagonal of a kept hierarchy
+            match finest_bound.take() {
+                Some(bound) if upkeep == Upkeep::Keep => h.set_finest_bound(bound?),
+                _ => h.update_finest(matrix)?,
+            }
             let mut used = 0;
             let mut failure = None;
             for k in 0..self.coords.len() {
