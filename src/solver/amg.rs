@@ -338,23 +338,27 @@ fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
             }
             (rho, None)
         })
-        .reduce(
-            || (0.0, None),
-            |(r1, b1), (r2, b2)| {
-                let bad = match (b1, b2) {
-                    (Some(x), Some(y)) => Some(x.min(y)),
-                    (x, y) => x.or(y),
-                };
-                (r1.max(r2), bad)
-            },
-        );
-    if let Some(pivot) = bad {
-        return Err(LinearError::NotPositiveDefinite { pivot });
+        .reduce(|| (0.0, None), merge_bounds);
+    bound_verdict(rho, bad)
+}
+
+/// Two parts of a Gershgorin pass, each (largest row bound, first row whose
+/// diagonal is not positive and finite), as one: the larger bound, the
+/// lower row. Associative, so a parallel reduction is deterministic.
+pub(super) fn merge_bounds(
+    (r1, b1): (f64, Option<usize>),
+    (r2, b2): (f64, Option<usize>),
+) -> (f64, Option<usize>) {
+    (r1.max(r2), b1.into_iter().chain(b2).min())
+}
+
+/// The bound of a whole Gershgorin pass, or why the matrix is not SPD.
+pub(super) fn bound_verdict(rho: f64, bad: Option<usize>) -> Result<f64, LinearError> {
+    match bad {
+        Some(pivot) => Err(LinearError::NotPositiveDefinite { pivot }),
+        None if !rho.is_finite() => Err(LinearError::NotPositiveDefinite { pivot: 0 }),
+        None => Ok(rho),
     }
-    if !rho.is_finite() {
-        return Err(LinearError::NotPositiveDefinite { pivot: 0 });
-    }
-    Ok(rho)
 }
 
 /// Power iterations on D⁻¹A for its spectral radius.
@@ -837,26 +841,36 @@ fn post_smooth(a: &Csr, s: &Smoother, b: &[f64], x: &mut [f64], d: &mut [f64], o
     out.par_chunks_mut(CHUNK).enumerate().for_each(|(c, os)| {
         for (k, oi) in os.iter_mut().enumerate() {
             let i = c * CHUNK + k;
-            let ax = a.row_dot(i, x);
-            let r = dinv[i] * (b[i] - ax);
-            let di = if c1 == 0.0 {
-                c2 * r
-            } else {
-                c1 * d[i] + c2 * r
-            };
-            *oi = x[i] + di;
+            // d is empty at degree 1, where c1 = 0 and it is not read
+            let d_i = if c1 == 0.0 { 0.0 } else { d[i] };
+            *oi = x[i] + direction(a, dinv, b, x, i, d_i, c1, c2);
         }
     });
+}
+
+/// Row i of a Chebyshev step's new direction, c1 d_i + c2 (D⁻¹ (b − A x))_i,
+/// with `d_i` the old one (not read when c1 = 0, the first step).
+#[inline]
+#[allow(clippy::too_many_arguments)]
+fn direction(
+    a: &Csr,
+    dinv: &[f64],
+    b: &[f64],
+    x: &[f64],
+    i: usize,
+    d_i: f64,
+    c1: f64,
+    c2: f64,
+) -> f64 {
+    let r = dinv[i] * (b[i] - a.row_dot(i, x));
+    if c1 == 0.0 { c2 * r } else { c1 * d_i + c2 * r }
 }
 
 /// d = c1 d + c2 D⁻¹ (b − A x), one pass over A.
 fn smooth_step(a: &Csr, dinv: &[f64], b: &[f64], x: &[f64], d: &mut [f64], c1: f64, c2: f64) {
     d.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ds)| {
         for (k, di) in ds.iter_mut().enumerate() {
-            let i = c * CHUNK + k;
-            let ax = a.row_dot(i, x);
-            let r = dinv[i] * (b[i] - ax);
-            *di = if c1 == 0.0 { c2 * r } else { c1 * *di + c2 * r };
+            *di = direction(a, dinv, b, x, c * CHUNK + k, *di, c1, c2);
         }
     });
 }

@@ -843,22 +843,8 @@ impl ReducedSystem {
                         }
                         (bound, bad)
                     })
-                    .reduce(
-                        || (0.0, None),
-                        |(r1, b1): (f64, Option<usize>), (r2, b2)| {
-                            (r1.max(r2), b1.into_iter().chain(b2).min())
-                        },
-                    );
-                if !smoother {
-                    return None;
-                }
-                Some(match bad {
-                    Some(pivot) => Err(LinearError::NotPositiveDefinite { pivot }),
-                    None if !bound.is_finite() => {
-                        Err(LinearError::NotPositiveDefinite { pivot: 0 })
-                    }
-                    None => Ok(bound),
-                })
+                    .reduce(|| (0.0, None), amg::merge_bounds);
+                smoother.then(|| amg::bound_verdict(bound, bad))
             }
             Refill::Summed { start, slots } => {
                 matrix
