@@ -894,11 +894,13 @@ pub enum CgFailure {
 
 /// Conjugate gradients on A x = b preconditioned by one V-cycle of `h`, from
 /// the warm start `x`, until ‖r‖ ≤ `target`. Returns the iterations used.
+/// `(b, r0)`: the right-hand side and, when the caller formed it in a pass of
+/// its own, the start's residual b − A x (else it is formed here).
 pub fn pcg(
     a: &Csr,
     h: &mut Hierarchy,
     ws: &mut Workspace,
-    b: &[f64],
+    (b, r0): (&[f64], Option<&[f64]>),
     x: &mut [f64],
     target: f64,
     max_iterations: usize,
@@ -906,7 +908,10 @@ pub fn pcg(
     ws.fit(&h.sizes());
     let Workspace { cg, levels } = ws;
     let CgWork { r, z, p, q } = cg;
-    residual(a, b, x, r);
+    match r0 {
+        Some(r0) => r.copy_from_slice(r0),
+        None => residual(a, b, x, r),
+    }
     let mut norm = dot(r, r).sqrt();
     if norm <= target {
         return Ok(0);
@@ -973,7 +978,7 @@ mod tests {
             a,
             h,
             &mut Workspace::default(),
-            b,
+            (b, None),
             x,
             target,
             max_iterations,

@@ -436,6 +436,16 @@ impl Assembly {
         Ok(())
     }
 
+    /// Row i of K: its entries' columns and values, in column order.
+    #[inline]
+    pub fn row(&self, i: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
+        let r = self.row_start[i]..self.row_start[i + 1];
+        self.col[r.clone()]
+            .iter()
+            .zip(&self.values[r])
+            .map(|(&j, v)| (j as usize, f64::from_bits(v.load(Relaxed))))
+    }
+
     /// K's value at entry `slot`.
     #[inline]
     pub fn value(&self, slot: usize) -> f64 {

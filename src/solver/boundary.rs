@@ -196,6 +196,9 @@ pub const MG_MAX_ITERATIONS: usize = 200;
 pub struct Workspace {
     x: Vec<f64>,
     start: Vec<f64>,
+    /// The residual b − K_ff x of the warm start, every column, when the
+    /// refill formed it (see [`ReducedSystem::refill`]).
+    residual: Vec<f64>,
     multigrid: amg::Workspace,
 }
 
@@ -352,6 +355,107 @@ enum Refill {
 
 /// Rows of a reduced matrix refilled by one task ([`Refill::Rows`]).
 const ROWS_PER_BLOCK: usize = 2048;
+
+/// The first `len` entries of every column, which keeps the rest.
+fn split_heads<'a>(columns: &mut [&'a mut [f64]], len: usize) -> Vec<&'a mut [f64]> {
+    columns
+        .iter_mut()
+        .map(|col| {
+            let (head, tail) = std::mem::take(col).split_at_mut(len);
+            *col = tail;
+            head
+        })
+        .collect()
+}
+
+/// What one pass of a [`Refill::Rows`] refill reads.
+struct RowsPass<'a> {
+    asm: &'a Assembly,
+    fixed: &'a [bool],
+    lambda2: f64,
+    uv: &'a [[f64; 2]],
+    warm: &'a [[f64; 2]],
+    nodes: &'a [usize],
+    /// Row starts of the reduced matrix.
+    ptr: &'a [usize],
+}
+
+impl RowsPass<'_> {
+    /// Refills the reduced `rows` for the coordinates `coords`: their
+    /// entries into `block`, the right-hand sides and the initial residuals
+    /// into `rhs` and `res` (one column each), and 1/a_ii into `diag` when
+    /// given. Returns the block's largest Gershgorin row bound and its first
+    /// row whose diagonal is not positive and finite.
+    fn block<const C: usize>(
+        &self,
+        coords: [usize; C],
+        rows: std::ops::Range<usize>,
+        block: &mut [f64],
+        mut rhs: Vec<&mut [f64]>,
+        mut res: Vec<&mut [f64]>,
+        mut diag: Option<&mut [f64]>,
+    ) -> (f64, Option<usize>) {
+        let (asm, fixed, uv, warm) = (self.asm, self.fixed, self.uv, self.warm);
+        let mut out = block.iter_mut();
+        let (mut bound, mut bad) = (0.0f64, None);
+        let smoother = diag.is_some();
+        for (local, ii) in rows.enumerate() {
+            let i = self.nodes[ii];
+            // 0 − λ² f, not −λ² f: a zero stays +0 as before
+            let mut b = coords.map(|c| 0.0 - self.lambda2 * asm.driving(c, i));
+            // (K_ff x₀)_ii, summed as a row of spmv
+            let mut kx = [0.0; C];
+            let mut written = 0;
+            let (mut a_ii, mut row_abs) = (0.0, 0.0);
+            for (j, v) in asm.row(i) {
+                if fixed[j] {
+                    for k in 0..C {
+                        b[k] -= v * uv[j][coords[k]];
+                    }
+                } else {
+                    *out.next().expect("a reduced row as long as K's free part") = v;
+                    for k in 0..C {
+                        kx[k] += v * warm[j][coords[k]];
+                    }
+                    written += 1;
+                    if smoother {
+                        row_abs += v.abs();
+                        if j == i {
+                            a_ii = v;
+                        }
+                    }
+                }
+            }
+            assert_eq!(
+                written,
+                self.ptr[ii + 1] - self.ptr[ii],
+                "reduced row {ii} changed"
+            );
+            for k in 0..C {
+                rhs[k][local] = b[k];
+                res[k][local] = b[k] - kx[k];
+            }
+            if let Some(d) = diag.as_mut() {
+                if a_ii.is_finite() && a_ii > 0.0 {
+                    d[local] = 1.0 / a_ii;
+                    bound = bound.max(row_abs / a_ii);
+                } else if bad.is_none() {
+                    bad = Some(ii);
+                }
+            }
+        }
+        (bound, bad)
+    }
+}
+
+/// What [`ReducedSystem::refill`] formed besides the matrix and the
+/// right-hand sides.
+struct Refilled {
+    /// The initial residual of every column is in the workspace.
+    residual: bool,
+    /// The finest smoother's diagonal was written: its Gershgorin bound.
+    finest_bound: Option<Result<f64, LinearError>>,
+}
 
 /// How a reduced system is solved.
 enum Method {
@@ -600,15 +704,21 @@ impl ReducedSystem {
     }
 
     /// Preconditioned CG with the (possibly stale) Cholesky factor on every
-    /// column of `self.rhs`, from `x` (in/out). Returns the iterations used,
-    /// or None when a column did not converge.
-    fn direct_pcg(&mut self, x: &mut [f64]) -> Option<usize> {
+    /// column of `self.rhs`, from `x` (in/out), whose residual `r0` the
+    /// refill may have formed. Returns the iterations used, or None when a
+    /// column did not converge.
+    fn direct_pcg(&mut self, x: &mut [f64], r0: Option<&[f64]>) -> Option<usize> {
         let m = self.unknowns();
         let k = self.coords.len();
         let b = std::mem::take(&mut self.rhs);
         let mut r = vec![0.0; m * k];
-        self.multiply(x, &mut r);
-        r.par_iter_mut().zip(&b).for_each(|(ri, bi)| *ri = bi - *ri);
+        match r0 {
+            Some(r0) => r.copy_from_slice(r0),
+            None => {
+                self.multiply(x, &mut r);
+                r.par_iter_mut().zip(&b).for_each(|(ri, bi)| *ri = bi - *ri);
+            }
+        }
         let target: Vec<f64> = (0..k)
             .map(|c| CG_RTOL * dot(&b[c * m..(c + 1) * m], &b[c * m..(c + 1) * m]).sqrt())
             .collect();
@@ -707,13 +817,16 @@ impl ReducedSystem {
         if m == 0 {
             return Ok(());
         }
-        let finest_bound = self.refill(asm, fixed, lambda2, uv);
         let columns = self.coords.len();
         let Workspace {
             x,
             start,
+            residual,
             multigrid,
         } = ws;
+        residual.resize(m * columns, 0.0);
+        let refilled = self.refill(asm, fixed, lambda2, uv, out, residual);
+        let r0 = refilled.residual.then_some(&residual[..]);
         x.resize(m * columns, 0.0);
         for (k, &c) in self.coords.iter().enumerate() {
             let (nodes, node_start) = (&self.nodes, &self.node_start);
@@ -724,9 +837,9 @@ impl ReducedSystem {
                 .for_each(|(ii, xi)| *xi = out[nodes[node_start[ii]]][c]);
         }
         if self.is_multigrid() {
-            self.solve_multigrid(x, start, multigrid, finest_bound)?;
+            self.solve_multigrid(x, start, multigrid, refilled.finest_bound, r0)?;
         } else {
-            self.solve_direct(x)?;
+            self.solve_direct(x, r0)?;
         }
         for (k, &c) in self.coords.iter().enumerate() {
             for (ii, r) in x[k * m..(k + 1) * m].iter().enumerate() {
@@ -743,17 +856,23 @@ impl ReducedSystem {
     /// [`Refill::Rows`] both come from one pass over K's rows (a row's free
     /// entries go to the matrix, its fixed ones into the right-hand sides).
     ///
-    /// With [`Refill::Rows`] and a multigrid hierarchy kept as it is, the
-    /// same pass writes 1/a_ii into the finest smoother and returns the
-    /// Gershgorin bound for [`Hierarchy::set_finest_bound`] (the matrix is
-    /// then read once, not twice); None when it did not.
+    /// With [`Refill::Rows`] the same pass also forms CG's initial residual
+    /// b − K_ff x₀ of every coordinate into `residual` from the warm start
+    /// x₀ in `warm` (the sums of [`amg::Csr::spmv`]'s rows, in the same
+    /// order, so the same bits), which saves the solve a product with K_ff;
+    /// and with a multigrid hierarchy kept as it is, it writes 1/a_ii into
+    /// the finest smoother and returns the Gershgorin bound for
+    /// [`Hierarchy::set_finest_bound`] (the matrix is then read once, not
+    /// three times).
     fn refill(
         &mut self,
         asm: &Assembly,
         fixed: &[bool],
         lambda2: f64,
         uv: &[[f64; 2]],
-    ) -> Option<Result<f64, LinearError>> {
+        warm: &[[f64; 2]],
+        residual: &mut [f64],
+    ) -> Refilled {
         let matrix = &mut self.matrix;
         let (coords, nodes, node_start) = (&self.coords, &self.nodes, &self.node_start);
         let m = matrix.rows;
@@ -771,6 +890,7 @@ impl ReducedSystem {
                 // blocks of rows, each writing its own part of the values, of
                 // every right-hand side column and of the smoother's diagonal
                 let mut columns: Vec<&mut [f64]> = self.rhs.chunks_exact_mut(m).collect();
+                let mut r_columns: Vec<&mut [f64]> = residual.chunks_exact_mut(m).collect();
                 let mut blocks = Vec::with_capacity(m / ROWS_PER_BLOCK + 1);
                 let mut rest = &mut matrix.val[..];
                 for r0 in (0..m).step_by(ROWS_PER_BLOCK) {
@@ -778,73 +898,38 @@ impl ReducedSystem {
                     let (block, tail) =
                         std::mem::take(&mut rest).split_at_mut(matrix.ptr[r1] - matrix.ptr[r0]);
                     rest = tail;
-                    let rhs: Vec<&mut [f64]> = columns
-                        .iter_mut()
-                        .map(|col| {
-                            let (head, tail) = std::mem::take(col).split_at_mut(r1 - r0);
-                            *col = tail;
-                            head
-                        })
-                        .collect();
+                    let rhs = split_heads(&mut columns, r1 - r0);
+                    let res = split_heads(&mut r_columns, r1 - r0);
                     let diag = dinv.as_mut().map(|d| {
                         let (head, tail) = std::mem::take(d).split_at_mut(r1 - r0);
                         *d = tail;
                         head
                     });
-                    blocks.push((r0..r1, block, rhs, diag));
+                    blocks.push((r0..r1, block, rhs, res, diag));
                 }
-                let ptr = &matrix.ptr;
+                let pass = RowsPass {
+                    asm,
+                    fixed,
+                    lambda2,
+                    uv,
+                    warm,
+                    nodes,
+                    ptr: &matrix.ptr,
+                };
                 // per block: the largest row bound and the first row whose
                 // diagonal is not positive and finite (as amg's Gershgorin pass)
                 let (bound, bad) = blocks
                     .into_par_iter()
-                    .map(|(rows, block, mut rhs, mut diag)| {
-                        let mut out = block.iter_mut();
-                        let (mut bound, mut bad) = (0.0f64, None);
-                        for (local, ii) in rows.enumerate() {
-                            let i = nodes[ii];
-                            let mut b = [0.0; 2];
-                            for (k, &c) in coords.iter().enumerate() {
-                                b[k] -= lambda2 * asm.driving(c, i);
-                            }
-                            let mut written = 0;
-                            let (mut a_ii, mut row_abs) = (0.0, 0.0);
-                            for s in asm.row_start[i]..asm.row_start[i + 1] {
-                                let j = asm.col[s] as usize;
-                                let v = asm.value(s);
-                                if fixed[j] {
-                                    for (k, &c) in coords.iter().enumerate() {
-                                        b[k] -= v * uv[j][c];
-                                    }
-                                } else {
-                                    *out.next().expect("a reduced row as long as K's free part") =
-                                        v;
-                                    written += 1;
-                                    if smoother {
-                                        row_abs += v.abs();
-                                        if j == i {
-                                            a_ii = v;
-                                        }
-                                    }
-                                }
-                            }
-                            assert_eq!(written, ptr[ii + 1] - ptr[ii], "reduced row {ii} changed");
-                            for (k, col) in rhs.iter_mut().enumerate() {
-                                col[local] = b[k];
-                            }
-                            if let Some(d) = diag.as_mut() {
-                                if a_ii.is_finite() && a_ii > 0.0 {
-                                    d[local] = 1.0 / a_ii;
-                                    bound = bound.max(row_abs / a_ii);
-                                } else if bad.is_none() {
-                                    bad = Some(ii);
-                                }
-                            }
-                        }
-                        (bound, bad)
+                    .map(|(rows, block, rhs, res, diag)| match coords[..] {
+                        [c] => pass.block([c], rows, block, rhs, res, diag),
+                        [c, d] => pass.block([c, d], rows, block, rhs, res, diag),
+                        _ => unreachable!("a system solves one or two coordinates"),
                     })
                     .reduce(|| (0.0, None), amg::merge_bounds);
-                smoother.then(|| amg::bound_verdict(bound, bad))
+                Refilled {
+                    residual: true,
+                    finest_bound: smoother.then(|| amg::bound_verdict(bound, bad)),
+                }
             }
             Refill::Summed { start, slots } => {
                 matrix
@@ -874,17 +959,20 @@ impl ReducedSystem {
                         *r = b;
                     });
                 }
-                None
+                Refilled {
+                    residual: false,
+                    finest_bound: None,
+                }
             }
         }
     }
 
     /// The direct path: CG on a stale factor, else refactorise and solve.
-    fn solve_direct(&mut self, x: &mut [f64]) -> Result<(), LinearError> {
+    fn solve_direct(&mut self, x: &mut [f64], r0: Option<&[f64]>) -> Result<(), LinearError> {
         let Method::Direct { usable_factor, .. } = &self.method else {
             unreachable!("solve_direct on a multigrid system")
         };
-        if *usable_factor && let Some(used) = self.direct_pcg(x) {
+        if *usable_factor && let Some(used) = self.direct_pcg(x, r0) {
             self.stats.cg_solves += 1;
             self.stats.cg_iterations += used;
             if let Method::Direct {
@@ -940,6 +1028,7 @@ impl ReducedSystem {
         start: &mut Vec<f64>,
         ws: &mut amg::Workspace,
         mut finest_bound: Option<Result<f64, LinearError>>,
+        mut r0: Option<&[f64]>,
     ) -> Result<(), LinearError> {
         let m = self.unknowns();
         let matrix = &self.matrix;
@@ -981,6 +1070,8 @@ impl ReducedSystem {
             }
             let mut used = 0;
             let mut failure = None;
+            // the warm start's residual holds for the first attempt only
+            let residuals = r0.take();
             for k in 0..self.coords.len() {
                 let cols = k * m..(k + 1) * m;
                 let b = &self.rhs[cols.clone()];
@@ -989,11 +1080,12 @@ impl ReducedSystem {
                     x[cols].iter_mut().for_each(|v| *v = 0.0);
                     continue;
                 }
+                let r0 = residuals.map(|r| &r[cols.clone()]);
                 match amg::pcg(
                     matrix,
                     h,
                     ws,
-                    b,
+                    (b, r0),
                     &mut x[cols],
                     MG_RTOL * bnorm,
                     MG_MAX_ITERATIONS,
@@ -1101,7 +1193,34 @@ mod tests {
                 .unwrap();
                 pairs += sys.nodes.len() - sys.unknowns();
                 let lambda2 = 0.7;
-                sys.refill(&asm, fixed, lambda2, &mesh.uv);
+                // a warm start off the mesh's nodes, for the initial residual
+                let warm: Vec<[f64; 2]> = (0..mesh.uv.len())
+                    .map(|i| {
+                        let t = i as f64;
+                        [
+                            mesh.uv[i][0] + 0.01 * t.sin(),
+                            mesh.uv[i][1] + 0.02 * t.cos(),
+                        ]
+                    })
+                    .collect();
+                let mut residual = vec![0.0; sys.unknowns()];
+                let refilled = sys.refill(&asm, fixed, lambda2, &mesh.uv, &warm, &mut residual);
+                assert_eq!(refilled.residual, matches!(sys.refill, Refill::Rows));
+                if refilled.residual {
+                    let x0: Vec<f64> = (0..sys.unknowns())
+                        .map(|ii| warm[sys.nodes[ii]][c])
+                        .collect();
+                    let mut kx = vec![0.0; sys.unknowns()];
+                    sys.matrix.spmv(&x0, &mut kx);
+                    for ii in 0..sys.unknowns() {
+                        // the same sums as b − K_ff x₀ after spmv, to the bit
+                        assert_eq!(
+                            residual[ii].to_bits(),
+                            (sys.rhs[ii] - kx[ii]).to_bits(),
+                            "{surface:?} coordinate {c}: residual {ii}"
+                        );
+                    }
+                }
                 let k = |i: usize, j: usize| asm.slot(i, j).map_or(0.0, |s| asm.value(s));
                 for ii in 0..sys.unknowns() {
                     // −λ² f_f − K_fd a_d, summed over a seam pair's nodes
