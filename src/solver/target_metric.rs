@@ -211,9 +211,14 @@ pub fn diffusion(
         p[0] * (m11 * q[0] + m12 * q[1]) + p[1] * (m12 * q[0] + m22 * q[1])
     };
     let (c0, c1) = (col(0), col(1));
-    let g11 = mdot(c0, c0);
-    let g12 = mdot(c0, c1);
-    let g22 = mdot(c1, c1);
+    // with M = I the products with its ones and zeros are left out: g = JᵀJ
+    let (g11, g12, g22) = match quadratic {
+        None => {
+            let dot = |p: [f64; 2], q: [f64; 2]| p[0] * q[0] + p[1] * q[1];
+            (dot(c0, c0), dot(c0, c1), dot(c1, c1))
+        }
+        Some(_) => (mdot(c0, c0), mdot(c0, c1), mdot(c1, c1)),
+    };
     let sqrt_g = det_j.abs() * det_m.sqrt();
     let scale = g11 + g22;
     if !sqrt_g.is_finite() || sqrt_g <= 1e-12 * scale {
