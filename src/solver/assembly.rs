@@ -176,16 +176,29 @@ fn integrate<const K: usize, const P: usize>(
 ) -> Result<Element, AssemblyError> {
     let mut e = Element::default();
     let quadratic_metric = p.metric.is_quadratic();
-    for q in rule {
-        let jac = jacobian(reference, &q.dphi);
+    let points: [[f64; 2]; P] = std::array::from_fn(|k| {
         let mut pos = [0.0; 2];
         for n in 0..K {
             for i in 0..2 {
-                pos[i] += q.phi[n] * cur[n][i];
+                pos[i] += rule[k].phi[n] * cur[n][i];
             }
         }
-        // the jet only where the quadratic term needs the height gradient;
-        // the driving term asks the surface for (F, G) alone (Eq. 14)
+        pos
+    });
+    // the driving term asks the surface for (F, G) alone (Eq. 14), all the
+    // cell's points in one call; with the quadratic term, from the jet
+    let mut beltrami = [[0.0; 2]; P];
+    if p.driving && !quadratic_metric {
+        surface
+            .beltrami_points(&points, &mut beltrami)
+            .map_err(|source| AssemblyError::Metric {
+                cell: usize::MAX,
+                source,
+            })?;
+    }
+    for ((q, pos), fg) in rule.iter().zip(points).zip(beltrami) {
+        let jac = jacobian(reference, &q.dphi);
+        // the jet only where the quadratic term needs the height gradient
         let jet = quadratic_metric.then(|| surface.jet(pos[0], pos[1]));
         let quadratic = jet.as_ref().map(|j| (p.c, height_gradient(j)));
         let d: Diffusion = match diffusion(jac, quadratic) {
@@ -217,13 +230,14 @@ fn integrate<const K: usize, const P: usize>(
         }
         if p.driving {
             let fg = match &jet {
-                Some(j) => beltrami_of_jet(j, pos[0], pos[1]),
-                None => surface.beltrami(pos[0], pos[1]),
-            }
-            .map_err(|source| AssemblyError::Metric {
-                cell: usize::MAX,
-                source,
-            })?;
+                Some(j) => {
+                    beltrami_of_jet(j, pos[0], pos[1]).map_err(|source| AssemblyError::Metric {
+                        cell: usize::MAX,
+                        source,
+                    })?
+                }
+                None => fg,
+            };
             for m in 0..K {
                 let s = q.w * q.phi[m] * d.sqrt_g;
                 e.f[0][m] += s * fg[0];

@@ -244,6 +244,21 @@ pub trait Surface: Send + Sync {
     fn beltrami(&self, u: f64, v: f64) -> Result<[f64; 2], MetricError> {
         beltrami_of_jet(&self.jet(u, v), u, v)
     }
+    /// [`Surface::beltrami`] at each of `points`, into `out` (as long): the
+    /// assembly asks for a cell's quadrature points in one call, and this
+    /// default, compiled for each surface type, calls its `beltrami`
+    /// directly rather than through the trait object once a point.
+    fn beltrami_points(
+        &self,
+        points: &[[f64; 2]],
+        out: &mut [[f64; 2]],
+    ) -> Result<(), MetricError> {
+        assert_eq!(points.len(), out.len(), "one (F, G) a point");
+        for (p, o) in points.iter().zip(out) {
+            *o = self.beltrami(p[0], p[1])?;
+        }
+        Ok(())
+    }
     /// Name, formula and flags, for reports and the catalog.
     fn info(&self) -> SurfaceInfo;
 }
