@@ -176,25 +176,12 @@ fn integrate<const K: usize, const P: usize>(
 ) -> Result<Element, AssemblyError> {
     let mut e = Element::default();
     let quadratic_metric = p.metric.is_quadratic();
-    let points: [[f64; 2]; P] = std::array::from_fn(|k| {
-        let mut pos = [0.0; 2];
-        for n in 0..K {
-            for i in 0..2 {
-                pos[i] += rule[k].phi[n] * cur[n][i];
-            }
-        }
-        pos
-    });
+    let points = quadrature_points(rule, cur);
     // the driving term asks the surface for (F, G) alone (Eq. 14), all the
     // cell's points in one call; with the quadratic term, from the jet
     let mut beltrami = [[0.0; 2]; P];
     if p.driving && !quadratic_metric {
-        surface
-            .beltrami_points(&points, &mut beltrami)
-            .map_err(|source| AssemblyError::Metric {
-                cell: usize::MAX,
-                source,
-            })?;
+        beltrami = beltrami_at(surface, &points)?;
     }
     for ((q, pos), fg) in rule.iter().zip(points).zip(beltrami) {
         let jac = jacobian(reference, &q.dphi);
@@ -246,6 +233,147 @@ fn integrate<const K: usize, const P: usize>(
         }
     }
     for m in 1..K {
+        for n in 0..m {
+            e.k[m][n] = e.k[n][m];
+        }
+    }
+    Ok(e)
+}
+
+/// The element's quadrature points in (u, v): Σ_n φ_n(q) `cur[n]`.
+#[inline]
+fn quadrature_points<const K: usize, const P: usize>(
+    rule: &[Point<K>; P],
+    cur: &[[f64; 2]; K],
+) -> [[f64; 2]; P] {
+    std::array::from_fn(|k| {
+        let mut pos = [0.0; 2];
+        for n in 0..K {
+            for i in 0..2 {
+                pos[i] += rule[k].phi[n] * cur[n][i];
+            }
+        }
+        pos
+    })
+}
+
+/// (F, G) of Eq. 14 at `points`, in one call to the surface.
+#[inline]
+fn beltrami_at<const P: usize>(
+    surface: &dyn Surface,
+    points: &[[f64; 2]; P],
+) -> Result<[[f64; 2]; P], AssemblyError> {
+    let mut fg = [[0.0; 2]; P];
+    surface
+        .beltrami_points(points, &mut fg)
+        .map_err(|source| AssemblyError::Metric {
+            cell: usize::MAX,
+            source,
+        })?;
+    Ok(fg)
+}
+
+/// The 2 × 2 Gauss rule's shape gradients by node, direction and point:
+/// `GAUSS2_DPHI[n][a][q]` = ∂φ_n/∂ξ^a at point q, so that a loop over the
+/// points runs over adjacent values.
+const GAUSS2_DPHI: [[[f64; 4]; 2]; 4] = {
+    let mut t = [[[0.0; 4]; 2]; 4];
+    let mut q = 0;
+    while q < 4 {
+        let mut n = 0;
+        while n < 4 {
+            t[n][0][q] = QUAD_GAUSS2[q].dphi[n][0];
+            t[n][1][q] = QUAD_GAUSS2[q].dphi[n][1];
+            n += 1;
+        }
+        q += 1;
+    }
+    t
+};
+
+/// [`integrate`] for a quad with the 2 × 2 rule and the metric without the
+/// quadratic term (the default protocol, and every iteration of Table 1
+/// and of the 10⁶-node benchmark): the same operations in the same order,
+/// so the same bits, written as loops over the four points, which the
+/// compiler turns into paired (SIMD) arithmetic. Any other case, and a
+/// cell whose reference element is degenerate at a point (whose fallback
+/// and errors [`integrate`] handles), goes to [`integrate`].
+#[inline]
+fn integrate_quad_gauss2(
+    cur: &[[f64; 2]; 4],
+    reference: &[[f64; 2]; 4],
+    surface: &dyn Surface,
+    p: &ElementParams,
+) -> Result<Element, AssemblyError> {
+    if p.metric.is_quadratic() {
+        return integrate(&QUAD_GAUSS2, cur, reference, surface, p);
+    }
+    let dphi = &GAUSS2_DPHI;
+    // J[i][a] at each point (jacobian's sums, node by node)
+    let mut jac = [[[0.0; 4]; 2]; 2];
+    for n in 0..4 {
+        for i in 0..2 {
+            for a in 0..2 {
+                for q in 0..4 {
+                    jac[i][a][q] += reference[n][i] * dphi[n][a][q];
+                }
+            }
+        }
+    }
+    // diffusion() with M = I, point by point
+    let (mut sqrt_g, mut tensor) = ([0.0; 4], [[0.0; 4]; 3]);
+    let mut regular = true;
+    for q in 0..4 {
+        let (j00, j01, j10, j11) = (jac[0][0][q], jac[0][1][q], jac[1][0][q], jac[1][1][q]);
+        let det_j = j00 * j11 - j01 * j10;
+        let g11 = j00 * j00 + j10 * j10;
+        let g12 = j00 * j01 + j10 * j11;
+        let g22 = j01 * j01 + j11 * j11;
+        let sg = det_j.abs();
+        regular &= sg.is_finite() && sg > 1e-12 * (g11 + g22);
+        let inv = 1.0 / sg;
+        let w = QUAD_GAUSS2[q].w;
+        sqrt_g[q] = sg;
+        tensor[0][q] = w * (g22 * inv);
+        tensor[1][q] = w * (-g12 * inv);
+        tensor[2][q] = w * (g11 * inv);
+    }
+    if !regular {
+        return integrate(&QUAD_GAUSS2, cur, reference, surface, p);
+    }
+    let mut e = Element::default();
+    // flux[n][c][q] = (A ∇φ_n)_c; K's upper triangle summed point by point
+    let mut flux = [[[0.0; 4]; 2]; 4];
+    for n in 0..4 {
+        for q in 0..4 {
+            let (g0, g1) = (dphi[n][0][q], dphi[n][1][q]);
+            flux[n][0][q] = tensor[0][q] * g0 + tensor[1][q] * g1;
+            flux[n][1][q] = tensor[1][q] * g0 + tensor[2][q] * g1;
+        }
+    }
+    for m in 0..4 {
+        for n in m..4 {
+            let mut t = [0.0; 4];
+            for q in 0..4 {
+                t[q] = dphi[m][0][q] * flux[n][0][q] + dphi[m][1][q] * flux[n][1][q];
+            }
+            for tq in t {
+                e.k[m][n] += tq;
+            }
+        }
+    }
+    if p.driving {
+        let fg = beltrami_at(surface, &quadrature_points(&QUAD_GAUSS2, cur))?;
+        for q in 0..4 {
+            let rule = &QUAD_GAUSS2[q];
+            for m in 0..4 {
+                let s = rule.w * rule.phi[m] * sqrt_g[q];
+                e.f[0][m] += s * fg[q][0];
+                e.f[1][m] += s * fg[q][1];
+            }
+        }
+    }
+    for m in 1..4 {
         for n in 0..m {
             e.k[m][n] = e.k[n][m];
         }
@@ -416,7 +544,7 @@ impl Assembly {
                 Cell::Quad(_) => {
                     let (cur, refv) = (gather(uv, nodes), gather(reference, nodes));
                     match this.quadrature {
-                        Quadrature::Gauss2 => integrate(&QUAD_GAUSS2, &cur, &refv, surface, params),
+                        Quadrature::Gauss2 => integrate_quad_gauss2(&cur, &refv, surface, params),
                         Quadrature::Gauss3 => integrate(&QUAD_GAUSS3, &cur, &refv, surface, params),
                     }
                 }
