@@ -764,6 +764,61 @@ mod tests {
         }
     }
 
+    /// The quad kernel is [`integrate`] to the bit: on distorted quads of
+    /// several surfaces, with and without the driving term, and it hands a
+    /// degenerate reference element (and the quadratic metric) to it.
+    #[test]
+    fn quad_kernel_is_the_general_integral_to_the_bit() {
+        let bits = |e: &Element| -> Vec<u64> {
+            e.k.iter()
+                .chain(&e.f)
+                .flatten()
+                .map(|x| x.to_bits())
+                .collect()
+        };
+        for surface in [Builtin::Corkscrew, Builtin::Table, Builtin::Torus] {
+            let d = surface.domain();
+            for seed in 0..50u32 {
+                let t = seed as f64;
+                let at = |a: f64, b: f64| {
+                    [
+                        d.u0 + d.width() * (0.3 + 0.2 * a),
+                        d.v0 + d.height() * (0.3 + 0.2 * b),
+                    ]
+                };
+                let wobble = |k: f64| 0.3 * (t * 1.7 + k).sin();
+                let cur = [
+                    at(0.0 + wobble(1.0), 0.0 + wobble(2.0)),
+                    at(1.0 + wobble(3.0), 0.0 + wobble(4.0)),
+                    at(1.0 + wobble(5.0), 1.0 + wobble(6.0)),
+                    at(0.0 + wobble(7.0), 1.0 + wobble(8.0)),
+                ];
+                let mut reference = cur;
+                reference[2][0] += 0.01 * wobble(9.0);
+                if seed % 10 == 9 {
+                    // degenerate: all four reference vertices on one line
+                    reference = [cur[0], cur[0], cur[0], cur[0]];
+                }
+                for driving in [false, true] {
+                    for metric in [TargetMetric::Coarse, TargetMetric::CoarseQuadratic] {
+                        let p = ElementParams {
+                            metric,
+                            c: -0.001,
+                            driving,
+                            quadrature: Quadrature::Gauss2,
+                        };
+                        let general = integrate(&QUAD_GAUSS2, &cur, &reference, &surface, &p);
+                        let kernel = integrate_quad_gauss2(&cur, &reference, &surface, &p);
+                        match (general, kernel) {
+                            (Ok(a), Ok(b)) => assert_eq!(bits(&a), bits(&b), "{surface:?} {seed}"),
+                            (a, b) => assert_eq!(a, b, "{surface:?} {seed}"),
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn unit_square_quad_stiffness_is_the_laplacian() {
         // the classic bilinear Laplacian element on a square: diagonal 2/3,
