@@ -189,9 +189,10 @@ pub const MG_MAX_ITERATIONS: usize = 200;
 
 /// Vectors that every reduced system of a run uses in turn during its solve
 /// and that hold nothing between solves: the unknowns, the warm start kept
-/// for a retry, and multigrid's vectors. One for all systems, kept across
-/// iterations: at 10⁶ nodes the set is about 66 MB, of which each solve
-/// used to allocate 48 MB afresh, and fresh pages cost time.
+/// for a retry, the warm start's residual, and multigrid's vectors. One for
+/// all systems, kept across iterations: at 10⁶ nodes the set is about 74 MB,
+/// of which each solve used to allocate 48 MB afresh, and fresh pages cost
+/// time.
 #[derive(Default)]
 pub struct Workspace {
     x: Vec<f64>,
