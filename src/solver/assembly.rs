@@ -32,7 +32,7 @@ use serde::{Deserialize, Serialize};
 use super::mesh::{Cell, Mesh};
 use super::metric::MetricError;
 use super::surface::{Surface, beltrami_of_jet, height_gradient};
-use super::target_metric::{Diffusion, TargetError, TargetMetric, diffusion};
+use super::target_metric::{DEGENERATE_AREA, Diffusion, TargetError, TargetMetric, diffusion};
 
 /// Gauss rule for quadrilaterals.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -330,7 +330,7 @@ fn integrate_quad_gauss2(
         let g12 = j00 * j01 + j10 * j11;
         let g22 = j01 * j01 + j11 * j11;
         let sg = det_j.abs();
-        regular &= sg.is_finite() && sg > 1e-12 * (g11 + g22);
+        regular &= sg.is_finite() && sg > DEGENERATE_AREA * (g11 + g22);
         let inv = 1.0 / sg;
         let w = QUAD_GAUSS2[q].w;
         sqrt_g[q] = sg;

@@ -163,6 +163,11 @@ pub fn reference_positions(
     }));
 }
 
+/// A reference element is degenerate at a point where √g ≤ this × tr g
+/// (its area element against the squares of its sides): [`diffusion`]'s
+/// rule, and the assembly's quad kernel's.
+pub const DEGENERATE_AREA: f64 = 1e-12;
+
 /// The diffusion tensor of the grid equations at one quadrature point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Diffusion {
@@ -221,7 +226,7 @@ pub fn diffusion(
     };
     let sqrt_g = det_j.abs() * det_m.sqrt();
     let scale = g11 + g22;
-    if !sqrt_g.is_finite() || sqrt_g <= 1e-12 * scale {
+    if !sqrt_g.is_finite() || sqrt_g <= DEGENERATE_AREA * scale {
         return Err(TargetError::Degenerate { det_j });
     }
     // √g g^{αβ} = adj(g) / √g, since det g = (√g)²: one division, not three
