@@ -4,6 +4,7 @@
 use std::f64::consts::PI;
 
 use super::super::metric::MetricError;
+use super::trig::sincos_lanes;
 use super::{
     Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph, graph_beltrami,
 };
@@ -193,6 +194,44 @@ impl Surface for Builtin {
             Err(MetricError::NotFinite { u, v })
         }
     }
+    /// The corkscrew's and the torus's (F, G) depend on sin v and cos v
+    /// alone: four points at a time take them from [`sincos_lanes`], the
+    /// bits of `libm::sincos` without its branches and call, and so the
+    /// bits of [`Surface::beltrami`] (the test
+    /// `beltrami_points_are_beltrami_to_the_bit` holds it). Every other
+    /// surface, and the points left over, go one by one.
+    fn beltrami_points(
+        &self,
+        points: &[[f64; 2]],
+        out: &mut [[f64; 2]],
+    ) -> Result<(), MetricError> {
+        assert_eq!(points.len(), out.len(), "one (F, G) a point");
+        let mut done = 0;
+        if matches!(self, Builtin::Corkscrew | Builtin::Torus) {
+            for (p, o) in points.chunks_exact(4).zip(out.chunks_exact_mut(4)) {
+                let v: [f64; 4] = std::array::from_fn(|k| p[k][1]);
+                let (sv, cv) = sincos_lanes(&v);
+                for k in 0..4 {
+                    o[k] = if *self == Builtin::Corkscrew {
+                        [sv[k], -2.0 * sv[k] * cv[k]]
+                    } else {
+                        [0.0, -sv[k] / (TORUS_RR * (TORUS_R + TORUS_RR * cv[k]))]
+                    };
+                }
+                if let Some(k) = (0..4).find(|&k| !o[k].iter().all(|x| x.is_finite())) {
+                    return Err(MetricError::NotFinite {
+                        u: p[k][0],
+                        v: p[k][1],
+                    });
+                }
+                done += 4;
+            }
+        }
+        for (p, o) in points[done..].iter().zip(&mut out[done..]) {
+            *o = self.beltrami(p[0], p[1])?;
+        }
+        Ok(())
+    }
     fn info(&self) -> SurfaceInfo {
         let [pu, pv] = self.periodic_flags();
         SurfaceInfo {
@@ -342,6 +381,39 @@ mod tests {
             Some(Builtin::MonkeySaddle)
         );
         assert_eq!(Builtin::from_name("klein_bottle"), None);
+    }
+
+    /// The batched (F, G) of every catalog surface are its point-by-point
+    /// ones to the bit, over a grid of each domain and its edges (an odd
+    /// count of points, so some go one by one after the batches of four).
+    #[test]
+    fn beltrami_points_are_beltrami_to_the_bit() {
+        for b in Builtin::ALL {
+            let d = b.domain();
+            let n = 37;
+            let points: Vec<[f64; 2]> = (0..n * n)
+                .map(|i| {
+                    let (a, c) = (
+                        (i % n) as f64 / (n - 1) as f64,
+                        (i / n) as f64 / (n - 1) as f64,
+                    );
+                    [d.u0 + a * (d.u1 - d.u0), d.v0 + c * (d.v1 - d.v0)]
+                })
+                // stay off the sphere's poles, where tan v is unbounded
+                .filter(|p| b != Builtin::Sphere || p[1].abs() < 1.5)
+                .collect();
+            let mut out = vec![[0.0; 2]; points.len()];
+            b.beltrami_points(&points, &mut out).unwrap();
+            for (p, o) in points.iter().zip(&out) {
+                let e = b.beltrami(p[0], p[1]).unwrap();
+                assert_eq!(
+                    o.map(f64::to_bits),
+                    e.map(f64::to_bits),
+                    "{} at {p:?}",
+                    b.name()
+                );
+            }
+        }
     }
 
     #[test]

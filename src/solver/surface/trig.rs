@@ -1,0 +1,196 @@
+//! Sines and cosines of several arguments at once, bit for bit those of
+//! musl's `sincos` (the `libm` crate, from FreeBSD's msun), for the
+//! surfaces whose (F, G) of Eq. 14 are trigonometric in v.
+//!
+//! The assembly asks for (F, G) at the four quadrature points of every quad
+//! in every iteration, and one call of `libm::sincos` costs about 85
+//! instructions, most of them branches on the argument's range and the
+//! call itself. Here the four arguments go through the same operations
+//! side by side, with the range branches turned into selects, which the
+//! compiler pairs into SIMD arithmetic:
+//! - |x| ≲ π/4: no reduction, the kernels on (x, 0);
+//! - π/4 ≲ |x| ≲ 3π/4: one subtraction of the 33-bit and the tail parts of
+//!   π/2 (msun's `__rem_pio2` for n = ±1), the kernels on the head and tail
+//!   of the remainder and the quadrant's swap;
+//! - |x| < 2⁻²⁷ √2: (x, 1).
+//!
+//! An argument outside these (beyond 3π/4, close enough to ±π/2 that msun
+//! takes its careful path, or not finite) is handed to `libm::sincos` on
+//! its own, so every lane is the same bits as `libm::sincos` for every
+//! argument; the tests compare them over the whole range and its edges.
+
+/// msun's `__kernel_sin` coefficients, as its hex words give them.
+const S1: f64 = f64::from_bits(0xbfc5_5555_5555_5549);
+const S2: f64 = f64::from_bits(0x3f81_1111_1110_f8a6);
+const S3: f64 = f64::from_bits(0xbf2a_01a0_19c1_61d5);
+const S4: f64 = f64::from_bits(0x3ec7_1de3_57b1_fe7d);
+const S5: f64 = f64::from_bits(0xbe5a_e5e6_8a2b_9ceb);
+const S6: f64 = f64::from_bits(0x3de5_d93a_5acf_d57c);
+/// msun's `__kernel_cos` coefficients.
+const C1: f64 = f64::from_bits(0x3fa5_5555_5555_554c);
+const C2: f64 = f64::from_bits(0xbf56_c16c_16c1_5177);
+const C3: f64 = f64::from_bits(0x3efa_01a0_19cb_1590);
+const C4: f64 = f64::from_bits(0xbe92_7e4f_809c_52ad);
+const C5: f64 = f64::from_bits(0x3e21_ee9e_bdb4_b1c4);
+const C6: f64 = f64::from_bits(0xbda8_fae9_be88_38d4);
+/// The first 33 bits of π/2, and π/2 minus them.
+const PIO2_1: f64 = f64::from_bits(0x3ff9_21fb_5440_0000);
+const PIO2_1T: f64 = f64::from_bits(0x3dd0_b461_1a62_6331);
+
+/// The ranges of msun's high-word tests as bounds on |x| (the high word of
+/// |x| is at most H exactly when |x| < the double whose high word is H + 1
+/// and low word 0), so that the lanes compare doubles, which pair.
+const NEAR: f64 = f64::from_bits(0x3fe9_21fc_0000_0000); // ix <= 0x3fe921fb, |x| ≲ π/4
+const ONE_QUADRANT: f64 = f64::from_bits(0x4002_d97d_0000_0000); // ix <= 0x4002d97c, ≲ 3π/4
+const CAREFUL_LO: f64 = f64::from_bits(0x3ff9_21fb_0000_0000); // ix == 0x3ff921fb, ≈ π/2:
+const CAREFUL_HI: f64 = f64::from_bits(0x3ff9_21fc_0000_0000); // msun's careful path
+const TINY: f64 = f64::from_bits(0x3e46_a09e_0000_0000); // ix < 0x3e46a09e, 2⁻²⁷ √2
+
+/// Whether msun's `sincos` takes a path the lanes follow (no reduction, or
+/// the n = ±1 one): false beyond 3π/4, in the careful band about ±π/2, and
+/// for infinities and NaN.
+#[inline]
+fn in_lane_range(a: f64) -> bool {
+    a < NEAR || (a < ONE_QUADRANT && !(CAREFUL_LO..CAREFUL_HI).contains(&a))
+}
+
+/// `if m { a } else { b }` on the bits, with an all-ones or all-zeros mask,
+/// so that the lanes stay branch-free.
+#[inline]
+fn select(m: u64, a: f64, b: f64) -> f64 {
+    f64::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+}
+
+/// The all-ones mask when `c`.
+#[inline]
+fn mask(c: bool) -> u64 {
+    (c as u64).wrapping_neg()
+}
+
+/// (sin x, cos x) of every lane, the bits of `libm::sincos`.
+#[inline]
+pub fn sincos_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
+    let mut s = [0.0; N];
+    let mut c = [0.0; N];
+    let mut other = false;
+    for k in 0..N {
+        let xk = x[k];
+        let a = xk.abs();
+        other |= !in_lane_range(a);
+        let near = mask(a < NEAR);
+        let tiny = mask(a < TINY);
+        // the quadrant of a reduced lane: +1 or −1 with the sign of x
+        let n = f64::from_bits(1.0_f64.to_bits() | (xk.to_bits() & (1 << 63)));
+        // msun's __rem_pio2 for n = ±1: z = x − π/2₁, y0 = z − π/2₁ₜ,
+        // y1 = (z − y0) − π/2₁ₜ (added for x < 0; negating a constant is exact)
+        let z = xk - n * PIO2_1;
+        let y0 = z - n * PIO2_1T;
+        let y1 = (z - y0) - n * PIO2_1T;
+        let x0 = select(near, xk, y0);
+        let y = select(near, 0.0, y1);
+        // __kernel_sin(x0, y, iy), iy = 0 without reduction
+        let z = x0 * x0;
+        let w = z * z;
+        let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+        let v = z * x0;
+        let sin_plain = x0 + v * (S1 + z * r);
+        let sin_reduced = x0 - ((z * (0.5 * y - v * r) - y) - v * S1);
+        // __kernel_cos(x0, y)
+        let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+        let hz = 0.5 * z;
+        let w = 1.0 - hz;
+        let cos = w + (((1.0 - w) - hz) + (z * r - x0 * y));
+        // quadrant 1: (c, −s); quadrant −1 (3 mod 4): (−c, s); a product
+        // with ±1 is exact, signed zeros included
+        let sk = select(near, sin_plain, n * cos);
+        let ck = select(near, cos, -(n * sin_reduced));
+        s[k] = select(tiny, xk, sk);
+        c[k] = select(tiny, 1.0, ck);
+    }
+    if other {
+        for k in 0..N {
+            if !in_lane_range(x[k].abs()) {
+                (s[k], c[k]) = libm::sincos(x[k]);
+            }
+        }
+    }
+    (s, c)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn assert_same_bits(x: f64) {
+        let (s, c) = sincos_lanes(&[x]);
+        let (es, ec) = libm::sincos(x);
+        assert_eq!(
+            (s[0].to_bits(), c[0].to_bits()),
+            (es.to_bits(), ec.to_bits()),
+            "sincos({x:e}) = ({}, {}), libm ({es}, {ec})",
+            s[0],
+            c[0]
+        );
+    }
+
+    /// Every lane is libm's bits: a dense sweep over [−3, 3] (both sides of
+    /// π/4, 3π/4 and the careful band around π/2), and beyond it, where
+    /// lanes go to libm itself.
+    #[test]
+    fn lanes_are_libm_sincos_to_the_bit() {
+        let n = 400_000;
+        for i in 0..=n {
+            let x = -3.5 + 7.0 * i as f64 / n as f64;
+            assert_same_bits(x);
+        }
+        // four lanes at once, mixed ranges in one call
+        let mixed = [0.3, 2.0, -1.2, 1e-9];
+        let (s, c) = sincos_lanes(&mixed);
+        for k in 0..4 {
+            let (es, ec) = libm::sincos(mixed[k]);
+            assert_eq!(
+                (s[k].to_bits(), c[k].to_bits()),
+                (es.to_bits(), ec.to_bits())
+            );
+        }
+    }
+
+    /// The edges of every branch, a few ulps either side: the range limits
+    /// of msun's high-word tests, ±π/2 (the careful band), zeros, the tiny
+    /// limit, subnormals, infinities and NaN.
+    #[test]
+    fn lanes_are_libm_sincos_at_the_edges() {
+        let edges = [
+            0.0,
+            f64::MIN_POSITIVE,
+            5e-324,
+            f64::from_bits(0x3e46_a09e_0000_0000),
+            std::f64::consts::FRAC_PI_4,
+            f64::from_bits(0x3fe9_21fb_ffff_ffff),
+            f64::from_bits(0x3fe9_21fc_0000_0000),
+            std::f64::consts::FRAC_PI_2,
+            f64::from_bits(0x3ff9_21fb_0000_0000),
+            f64::from_bits(0x3ff9_21fc_0000_0000),
+            3.0 * std::f64::consts::FRAC_PI_4,
+            f64::from_bits(0x4002_d97c_ffff_ffff),
+            f64::from_bits(0x4002_d97d_0000_0000),
+            std::f64::consts::PI,
+            1e300,
+            f64::INFINITY,
+        ];
+        for e in edges {
+            for d in -4_i64..=4 {
+                let x = f64::from_bits((e.to_bits() as i64 + d).max(0) as u64);
+                assert_same_bits(x);
+                assert_same_bits(-x);
+            }
+        }
+        // msun's careful band about π/2 (high word 0x3ff921fb), densely
+        let (lo, hi) = (0x3ff9_21fa_f000_0000_u64, 0x3ff9_21fc_1000_0000_u64);
+        for b in (lo..hi).step_by(((hi - lo) / 20_000) as usize) {
+            assert_same_bits(f64::from_bits(b));
+        }
+        let (s, c) = sincos_lanes(&[f64::NAN]);
+        assert!(s[0].is_nan() && c[0].is_nan());
+    }
+}
