@@ -18,6 +18,7 @@ pub mod picard;
 pub mod quality;
 pub mod surface;
 pub mod target_metric;
+mod trig;
 
 use serde::{Deserialize, Serialize};
 

@@ -18,6 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::mesh::{Cell, signed_area};
 use super::surface::Surface;
+use super::trig::acos_lanes;
 
 /// Cells per chunk of the deterministic parallel sums.
 const CHUNK: usize = 4096;
@@ -84,7 +85,8 @@ fn norm(a: [f64; 3]) -> f64 {
 /// The arc cosine of every corner angle: musl's (the `libm` crate), within
 /// 1 ulp like glibc's but about a fifth faster on these arguments (no
 /// rounding-mode save and restore). The per-iteration quality takes one a
-/// corner, 20 000 an iteration at 101 × 51.
+/// corner, 20 000 an iteration at 101 × 51, a cell's corners at once
+/// through [`acos_lanes`], the same bits without the branches.
 #[inline]
 fn acos(x: f64) -> f64 {
     libm::acos(x)
@@ -113,7 +115,8 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// with a zero-length edge). The values of [`corner_angle_deg`], bit for
 /// bit, with each edge formed and measured once rather than once for each
 /// of the two corners it bounds: corner k sees edge k (to the next node) and
-/// edge k − 1 reversed, and reversing an edge only flips signs.
+/// edge k − 1 reversed, and reversing an edge only flips signs. The arc
+/// cosines of a cell's corners are taken together ([`acos_lanes`]).
 #[inline]
 pub fn corner_angles_deg(cell: &Cell, xyz: &[[f64; 3]]) -> ([Option<f64>; 4], usize) {
     match cell {
@@ -130,14 +133,13 @@ fn angles_of<const K: usize>(nodes: &[usize; K], xyz: &[[f64; 3]]) -> [Option<f6
     let x: [[f64; 3]; K] = std::array::from_fn(|k| xyz[nodes[k]]);
     let edge: [[f64; 3]; K] = std::array::from_fn(|k| sub(x[(k + 1) % K], x[k]));
     let len: [f64; K] = std::array::from_fn(|k| norm(edge[k]));
-    std::array::from_fn(|k| {
-        let prev = (k + K - 1) % K;
-        if len[k] == 0.0 || len[prev] == 0.0 {
-            return None;
-        }
-        let c = -dot(edge[k], edge[prev]) / (len[k] * len[prev]);
-        Some(acos(c.clamp(-1.0, 1.0)).to_degrees())
-    })
+    let prev = |k: usize| (k + K - 1) % K;
+    let cosine: [f64; K] = std::array::from_fn(|k| {
+        let c = -dot(edge[k], edge[prev(k)]) / (len[k] * len[prev(k)]);
+        c.clamp(-1.0, 1.0)
+    });
+    let angle = acos_lanes(&cosine);
+    std::array::from_fn(|k| (len[k] != 0.0 && len[prev(k)] != 0.0).then(|| angle[k].to_degrees()))
 }
 
 /// The ideal corner angle of a cell: 90° for quads, 60° for triangles.

@@ -4,7 +4,7 @@
 use std::f64::consts::PI;
 
 use super::super::metric::MetricError;
-use super::trig::sincos_lanes;
+use super::super::trig::sincos_lanes;
 use super::{
     Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph, graph_beltrami,
 };

@@ -10,7 +10,6 @@
 pub mod catalog;
 pub mod expr;
 pub mod spec;
-mod trig;
 
 use num_dual::{DualNum, HyperDual64};
 use serde::{Deserialize, Serialize};

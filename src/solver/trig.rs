@@ -1,6 +1,7 @@
-//! Sines and cosines of several arguments at once, bit for bit those of
-//! musl's `sincos` (the `libm` crate, from FreeBSD's msun), for the
-//! surfaces whose (F, G) of Eq. 14 are trigonometric in v.
+//! Sines and cosines, and arc cosines, of several arguments at once, bit
+//! for bit those of musl's `sincos` and `acos` (the `libm` crate, from
+//! FreeBSD's msun): for the surfaces whose (F, G) of Eq. 14 are
+//! trigonometric in v, and for the corner angles of the quality.
 //!
 //! The assembly asks for (F, G) at the four quadrature points of every quad
 //! in every iteration, and one call of `libm::sincos` costs about 85
@@ -18,6 +19,22 @@
 //! takes its careful path, or not finite) is handed to `libm::sincos` on
 //! its own, so every lane is the same bits as `libm::sincos` for every
 //! argument; the tests compare them over the whole range and its edges.
+
+/// msun's `e_acos.c`: π/2 in two parts, and its rational R(z)'s coefficients.
+const PIO2_HI: f64 = f64::from_bits(0x3ff9_21fb_5444_2d18);
+const PIO2_LO: f64 = f64::from_bits(0x3c91_a626_3314_5c07);
+const PS0: f64 = f64::from_bits(0x3fc5_5555_5555_5555);
+const PS1: f64 = f64::from_bits(0xbfd4_d612_03eb_6f7d);
+const PS2: f64 = f64::from_bits(0x3fc9_c155_0e88_4455);
+const PS3: f64 = f64::from_bits(0xbfa4_8228_b568_8f3b);
+const PS4: f64 = f64::from_bits(0x3f49_efe0_7501_b288);
+const PS5: f64 = f64::from_bits(0x3f02_3de1_0dfd_f709);
+const QS1: f64 = f64::from_bits(0xc003_3a27_1c8a_2d4b);
+const QS2: f64 = f64::from_bits(0x4000_2ae5_9c59_8ac8);
+const QS3: f64 = f64::from_bits(0xbfe6_066c_1b8d_0159);
+const QS4: f64 = f64::from_bits(0x3fb3_b8c5_b12e_9282);
+/// |x| < 2⁻⁵⁷ (high word at most 0x3c600000), where acos x is π/2.
+const ACOS_TINY: f64 = f64::from_bits(0x3c60_0001_0000_0000);
 
 /// msun's `__kernel_sin` coefficients, as its hex words give them.
 const S1: f64 = f64::from_bits(0xbfc5_5555_5555_5549);
@@ -117,9 +134,105 @@ pub fn sincos_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
     (s, c)
 }
 
+/// Whether |x| = `a` is below 1, where msun's `acos` takes a path the lanes
+/// follow (false at ±1, beyond, and for NaN).
+#[inline]
+fn acos_in_lane_range(a: f64) -> bool {
+    a < 1.0
+}
+
+/// arccos of every lane, the bits of `libm::acos`.
+///
+/// msun's three ranges side by side, the branches turned into selects:
+/// |x| < ½: π/2 − (x + x R(x²)) in two parts; x ≤ −½: π − 2 asin √((1 + x)/2);
+/// x ≥ ½: 2 asin √((1 − x)/2) with √ split into a 32-bit head and a
+/// correction. R is evaluated once a lane, on x² or on (1 ∓ x)/2 as the
+/// range wants. |x| < 2⁻⁵⁷ gives π/2; |x| ≥ 1 and NaN go to `libm::acos`.
+#[inline]
+pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
+    let mut out = [0.0; N];
+    let mut other = false;
+    for k in 0..N {
+        let xk = x[k];
+        let a = xk.abs();
+        other |= !acos_in_lane_range(a);
+        let inner = mask(a < 0.5);
+        let negative = mask(xk.is_sign_negative());
+        let z_outer = select(negative, (1.0 + xk) * 0.5, (1.0 - xk) * 0.5);
+        let z = select(inner, xk * xk, z_outer);
+        let p = z * (PS0 + z * (PS1 + z * (PS2 + z * (PS3 + z * (PS4 + z * PS5)))));
+        let q = 1.0 + z * (QS1 + z * (QS2 + z * (QS3 + z * QS4)));
+        let r = p / q;
+        let s = z_outer.sqrt();
+        let from_inner = PIO2_HI - (xk - (PIO2_LO - xk * r));
+        let from_negative = 2.0 * (PIO2_HI - (s + (r * s - PIO2_LO)));
+        let df = f64::from_bits(s.to_bits() & 0xffff_ffff_0000_0000);
+        let c = (z - df * df) / (s + df);
+        let from_positive = 2.0 * (df + (r * s + c));
+        let outer = select(negative, from_negative, from_positive);
+        let value = select(inner, from_inner, outer);
+        out[k] = select(
+            mask(a < ACOS_TINY),
+            PIO2_HI + f64::from_bits(0x3870_0000_0000_0000),
+            value,
+        );
+    }
+    if other {
+        for k in 0..N {
+            if !acos_in_lane_range(x[k].abs()) {
+                out[k] = libm::acos(x[k]);
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn assert_same_acos(x: f64) {
+        let got = acos_lanes(&[x])[0];
+        let want = libm::acos(x);
+        assert!(
+            got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+            "acos({x:e}) = {got}, libm {want}"
+        );
+    }
+
+    /// Every lane is libm's acos to the bit: a dense sweep over [−1.1, 1.1]
+    /// and the edges of msun's ranges (±½, ±1, 2⁻⁵⁷, zeros), a few ulps
+    /// either side, with NaN and infinities.
+    #[test]
+    fn lanes_are_libm_acos_to_the_bit() {
+        let n = 400_000;
+        for i in 0..=n {
+            assert_same_acos(-1.1 + 2.2 * i as f64 / n as f64);
+        }
+        for e in [
+            0.0,
+            5e-324,
+            0.5,
+            1.0,
+            f64::from_bits(0x3c60_0000_0000_0000),
+            ACOS_TINY,
+            1e-300,
+        ] {
+            for d in -4_i64..=4 {
+                let x = f64::from_bits((e.to_bits() as i64 + d).max(0) as u64);
+                assert_same_acos(x);
+                assert_same_acos(-x);
+            }
+        }
+        for x in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 2.0] {
+            assert_same_acos(x);
+        }
+        let mixed = [0.3, -0.7, 0.9, -1.0];
+        let got = acos_lanes(&mixed);
+        for k in 0..4 {
+            assert_eq!(got[k].to_bits(), libm::acos(mixed[k]).to_bits());
+        }
+    }
 
     fn assert_same_bits(x: f64) {
         let (s, c) = sincos_lanes(&[x]);
