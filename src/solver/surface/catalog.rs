@@ -6,7 +6,8 @@ use std::f64::consts::PI;
 use super::super::metric::MetricError;
 use super::super::trig::sincos_lanes;
 use super::{
-    Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph, graph_beltrami,
+    Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph,
+    beltrami_one_by_one, graph_beltrami,
 };
 
 /// A surface of the built-in catalog.
@@ -227,10 +228,7 @@ impl Surface for Builtin {
                 done += 4;
             }
         }
-        for (p, o) in points[done..].iter().zip(&mut out[done..]) {
-            *o = self.beltrami(p[0], p[1])?;
-        }
-        Ok(())
+        beltrami_one_by_one(self, &points[done..], &mut out[done..])
     }
     fn info(&self) -> SurfaceInfo {
         let [pu, pv] = self.periodic_flags();

@@ -253,14 +253,23 @@ pub trait Surface: Send + Sync {
         points: &[[f64; 2]],
         out: &mut [[f64; 2]],
     ) -> Result<(), MetricError> {
-        assert_eq!(points.len(), out.len(), "one (F, G) a point");
-        for (p, o) in points.iter().zip(out) {
-            *o = self.beltrami(p[0], p[1])?;
-        }
-        Ok(())
+        beltrami_one_by_one(self, points, out)
     }
     /// Name, formula and flags, for reports and the catalog.
     fn info(&self) -> SurfaceInfo;
+}
+
+/// [`Surface::beltrami`] at each of `points` in turn, into `out` (as long).
+pub(crate) fn beltrami_one_by_one<S: Surface + ?Sized>(
+    surface: &S,
+    points: &[[f64; 2]],
+    out: &mut [[f64; 2]],
+) -> Result<(), MetricError> {
+    assert_eq!(points.len(), out.len(), "one (F, G) a point");
+    for (p, o) in points.iter().zip(out) {
+        *o = surface.beltrami(p[0], p[1])?;
+    }
+    Ok(())
 }
 
 /// Why a surface could not be built or evaluated.
