@@ -170,19 +170,42 @@ pub struct CellState {
 }
 
 /// The [`CellState`] of `cell` at the positions `uv`.
+///
+/// Each edge is formed once, not once for each of the two corners it
+/// bounds: corner k's triangle (x_k, x_{k+1}, x_{k−1}) has the edges
+/// e_k = x_{k+1} − x_k and −e_{k−1}, and negating a difference is exact, so
+/// its cross product is [`signed_area`]'s to the bit (the test
+/// `cell_state_is_the_corner_triangles_to_the_bit` compares them).
 #[inline]
 pub fn cell_state(uv: &[[f64; 2]], cell: &Cell) -> CellState {
-    let mut min_cross = f64::INFINITY;
-    let mut max_edge_sq: f64 = 0.0;
-    cell.for_each_corner(|p, q, r| {
-        let (p, q, r) = (uv[p], uv[q], uv[r]);
-        min_cross = min_cross.min(2.0 * signed_area(p, q, r));
-        max_edge_sq = max_edge_sq.max((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2));
-    });
+    let (min_cross, max_edge_sq) = match cell {
+        Cell::Tri(n) => corner_extremes(uv, n),
+        Cell::Quad(n) => corner_extremes(uv, n),
+    };
     CellState {
         folded: min_cross <= 0.0,
         degenerate: min_cross <= DEGENERATE_RATIO * max_edge_sq,
     }
+}
+
+/// The smallest corner cross product (twice [`signed_area`] of the corner
+/// triangle) and the largest squared edge of a cell, corners in the order
+/// of [`Cell::for_each_corner`].
+#[inline]
+fn corner_extremes<const K: usize>(uv: &[[f64; 2]], nodes: &[usize; K]) -> (f64, f64) {
+    let x: [[f64; 2]; K] = std::array::from_fn(|k| uv[nodes[k]]);
+    let edge: [[f64; 2]; K] =
+        std::array::from_fn(|k| [x[(k + 1) % K][0] - x[k][0], x[(k + 1) % K][1] - x[k][1]]);
+    let mut min_cross = f64::INFINITY;
+    let mut max_edge_sq: f64 = 0.0;
+    for k in 0..K {
+        let (e, back) = (edge[k], edge[(k + K - 1) % K]);
+        // signed_area(x_k, x_{k+1}, x_{k−1}) with r − p = −back:
+        // e₀(−back₁) − (−back₀)e₁ = back₀e₁ − e₀back₁, the same bits
+        min_cross = min_cross.min(2.0 * (0.5 * (back[0] * e[1] - e[0] * back[1])));
+        max_edge_sq = max_edge_sq.max(e[0].powi(2) + e[1].powi(2));
+    }
+    (min_cross, max_edge_sq)
 }
 
 /// Number of folded cells of `cells` at the positions `uv`.
@@ -594,6 +617,45 @@ mod tests {
         // the measure does not depend on the cell's size
         let tiny: Vec<[f64; 2]> = uv.iter().map(|p| [1e-6 * p[0], 1e-6 * p[1]]).collect();
         assert!(!is_degenerate(&tiny, &square) && is_degenerate(&tiny, &sliver));
+    }
+
+    /// `cell_state` with each edge formed once is the corner triangles'
+    /// signed areas and edges formed corner by corner, to the bit: random
+    /// quads and triangles (convex, non-convex, folded, slivers, repeated
+    /// nodes) from a fixed linear congruential sequence.
+    #[test]
+    fn cell_state_is_the_corner_triangles_to_the_bit() {
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut uv: Vec<[f64; 2]> = (0..4000).map(|_| [next() * 3.0 - 1.0, next()]).collect();
+        // a few exact repeats and collinear points
+        uv[1] = uv[0];
+        uv[2] = [2.0 * uv[3][0] - uv[4][0], 2.0 * uv[3][1] - uv[4][1]];
+        for i in 0..1000 {
+            let n: [usize; 4] = std::array::from_fn(|k| (4 * i + k) % uv.len());
+            for cell in [
+                Cell::Quad(n),
+                Cell::Tri([n[0], n[1], n[2]]),
+                Cell::Quad([0, 1, 3, 4]),
+            ] {
+                let mut min_cross = f64::INFINITY;
+                let mut max_edge_sq: f64 = 0.0;
+                cell.for_each_corner(|p, q, r| {
+                    let (p, q, r) = (uv[p], uv[q], uv[r]);
+                    min_cross = min_cross.min(2.0 * signed_area(p, q, r));
+                    max_edge_sq = max_edge_sq.max((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2));
+                });
+                let (got_cross, got_edge) = match &cell {
+                    Cell::Tri(n) => corner_extremes(&uv, n),
+                    Cell::Quad(n) => corner_extremes(&uv, n),
+                };
+                assert_eq!(got_cross.to_bits(), min_cross.to_bits(), "{cell:?}");
+                assert_eq!(got_edge.to_bits(), max_edge_sq.to_bits(), "{cell:?}");
+            }
+        }
     }
 
     #[test]
