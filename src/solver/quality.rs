@@ -68,8 +68,10 @@ pub fn positions(surface: &dyn Surface, uv: &[[f64; 2]]) -> Vec<[f64; 3]> {
 
 /// x(u, v) of every node into a reused buffer.
 pub fn positions_into(surface: &dyn Surface, uv: &[[f64; 2]], out: &mut Vec<[f64; 3]>) {
-    out.clear();
-    out.par_extend(uv.par_iter().map(|p| surface.position(p[0], p[1])));
+    out.resize(uv.len(), [0.0; 3]);
+    out.par_chunks_mut(CHUNK)
+        .zip(uv.par_chunks(CHUNK))
+        .for_each(|(o, p)| surface.positions(p, o));
 }
 
 #[inline]

@@ -105,18 +105,8 @@ pub fn sincos_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
         let y1 = (z - y0) - n * PIO2_1T;
         let x0 = select(near, xk, y0);
         let y = select(near, 0.0, y1);
-        // __kernel_sin(x0, y, iy), iy = 0 without reduction
-        let z = x0 * x0;
-        let w = z * z;
-        let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
-        let v = z * x0;
-        let sin_plain = x0 + v * (S1 + z * r);
-        let sin_reduced = x0 - ((z * (0.5 * y - v * r) - y) - v * S1);
-        // __kernel_cos(x0, y)
-        let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
-        let hz = 0.5 * z;
-        let w = 1.0 - hz;
-        let cos = w + (((1.0 - w) - hz) + (z * r - x0 * y));
+        // __kernel_sin(x0, y, iy), iy = 0 without reduction; __kernel_cos
+        let (sin_plain, sin_reduced, cos) = kernels(x0, y);
         // quadrant 1: (c, −s); quadrant −1 (3 mod 4): (−c, s); a product
         // with ±1 is exact, signed zeros included
         let sk = select(near, sin_plain, n * cos);
@@ -132,6 +122,116 @@ pub fn sincos_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
         }
     }
     (s, c)
+}
+
+/// msun's range limits for a reduction by n π/2, n = 1 … 4, as bounds on |x|
+/// (`ix` above 0x3fe921fb, 0x4002d97c, 0x400f6a7a, 0x4015fdbc), and the end
+/// of the n = ±4 range (`ix <= 0x401c463b`, |x| ≲ 9π/4).
+const WIDE: [f64; 4] = [
+    NEAR,
+    ONE_QUADRANT,
+    f64::from_bits(0x400f_6a7b_0000_0000),
+    f64::from_bits(0x4015_fdbd_0000_0000),
+];
+const WIDE_END: f64 = f64::from_bits(0x401c_463c_0000_0000);
+/// msun's careful bands about π/2, π, 3π/2 and 2π (high words 0x3ff921fb,
+/// 0x400921fb, 0x4012d97c, 0x401921fb), as [lo, hi) of |x|.
+const BANDS: [(f64, f64); 4] = [
+    (CAREFUL_LO, CAREFUL_HI),
+    (
+        f64::from_bits(0x4009_21fb_0000_0000),
+        f64::from_bits(0x4009_21fc_0000_0000),
+    ),
+    (
+        f64::from_bits(0x4012_d97c_0000_0000),
+        f64::from_bits(0x4012_d97d_0000_0000),
+    ),
+    (
+        f64::from_bits(0x4019_21fb_0000_0000),
+        f64::from_bits(0x4019_21fc_0000_0000),
+    ),
+];
+
+/// Whether msun's `sincos` takes a path [`sincos_wide_lanes`] follows: no
+/// reduction, or one by n π/2 with |n| ≤ 4, out of the careful bands. The
+/// tests are `&`, not `&&`, so that the lanes compare side by side.
+#[inline]
+fn in_wide_range(a: f64) -> bool {
+    let mut ok = a < WIDE_END;
+    for (lo, hi) in BANDS {
+        ok &= !((a >= lo) & (a < hi));
+    }
+    ok
+}
+
+/// [`sincos_lanes`] for arguments up to |x| ≲ 9π/4 (an angle over a whole
+/// turn, such as u on [0, 2π]): msun's reductions by n π/2 for |n| ≤ 4, each
+/// one subtraction of n times the head and the tail of π/2, and the
+/// quadrant n mod 4's swap and signs as selects. The bits of `libm::sincos`;
+/// what lies beyond goes to it.
+#[inline]
+pub fn sincos_wide_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
+    let mut s = [0.0; N];
+    let mut c = [0.0; N];
+    let mut other = false;
+    for k in 0..N {
+        let xk = x[k];
+        let a = xk.abs();
+        other |= !in_wide_range(a);
+        let near = mask(a < NEAR);
+        let tiny = mask(a < TINY);
+        // |n|: how many of msun's limits |x| passes; n has the sign of x
+        let mut m = 0.0;
+        for limit in WIDE {
+            m += select(mask(a >= limit), 1.0, 0.0);
+        }
+        let negative = mask(xk.is_sign_negative());
+        let n = f64::from_bits(m.to_bits() | (xk.to_bits() & (1 << 63)));
+        // z = x − n π/2₁ (exact), y0 = z − n π/2₁ₜ, y1 = (z − y0) − n π/2₁ₜ
+        let z = xk - n * PIO2_1;
+        let y0 = z - n * PIO2_1T;
+        let y1 = (z - y0) - n * PIO2_1T;
+        let x0 = select(near, xk, y0);
+        let y = select(near, 0.0, y1);
+        let (sin_plain, sin_reduced, cos) = kernels(x0, y);
+        let sin = select(near, sin_plain, sin_reduced);
+        // q = n mod 4: (s, c), (c, −s), (−s, −c), (−c, s); a product with
+        // ±1 is exact, signed zeros included
+        let q = select(negative, 4.0 - m, m);
+        let q = select(mask(q == 4.0), 0.0, q);
+        let odd = mask((q == 1.0) | (q == 3.0));
+        let sin_sign = select(mask(q >= 2.0), -1.0, 1.0);
+        let cos_sign = select(mask((q == 1.0) | (q == 2.0)), -1.0, 1.0);
+        let sk = sin_sign * select(odd, cos, sin);
+        let ck = cos_sign * select(odd, sin, cos);
+        s[k] = select(tiny, xk, sk);
+        c[k] = select(tiny, 1.0, ck);
+    }
+    if other {
+        for k in 0..N {
+            if !in_wide_range(x[k].abs()) {
+                (s[k], c[k]) = libm::sincos(x[k]);
+            }
+        }
+    }
+    (s, c)
+}
+
+/// msun's `__kernel_sin(x0, y, 0)`, `__kernel_sin(x0, y, 1)` and
+/// `__kernel_cos(x0, y)` on the reduced argument x0 + y.
+#[inline(always)]
+fn kernels(x0: f64, y: f64) -> (f64, f64, f64) {
+    let z = x0 * x0;
+    let w = z * z;
+    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+    let v = z * x0;
+    let sin_plain = x0 + v * (S1 + z * r);
+    let sin_reduced = x0 - ((z * (0.5 * y - v * r) - y) - v * S1);
+    let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+    let hz = 0.5 * z;
+    let w = 1.0 - hz;
+    let cos = w + (((1.0 - w) - hz) + (z * r - x0 * y));
+    (sin_plain, sin_reduced, cos)
 }
 
 /// Whether |x| = `a` is below 1, where msun's `acos` takes a path the lanes
@@ -190,6 +290,57 @@ pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn assert_same_wide(x: f64) {
+        let (s, c) = sincos_wide_lanes(&[x]);
+        let (es, ec) = libm::sincos(x);
+        assert_eq!(
+            (s[0].to_bits(), c[0].to_bits()),
+            (es.to_bits(), ec.to_bits()),
+            "wide sincos({x:e}) = ({}, {}), libm ({es}, {ec})",
+            s[0],
+            c[0]
+        );
+    }
+
+    /// The wide lanes are libm's bits: a dense sweep over [−8, 8], every
+    /// range limit and careful band a few ulps either side and the bands
+    /// densely, and mixed lanes in one call.
+    #[test]
+    fn wide_lanes_are_libm_sincos_to_the_bit() {
+        let n = 800_000;
+        for i in 0..=n {
+            assert_same_wide(-8.0 + 16.0 * i as f64 / n as f64);
+        }
+        let mut edges = vec![0.0, 5e-324, TINY, WIDE_END, 1e300, f64::INFINITY];
+        edges.extend(WIDE);
+        for (lo, hi) in BANDS {
+            edges.extend([lo, hi]);
+            let (lo, hi) = (lo.to_bits() - (1 << 28), hi.to_bits() + (1 << 28));
+            for b in (lo..hi).step_by(((hi - lo) / 20_000) as usize) {
+                assert_same_wide(f64::from_bits(b));
+                assert_same_wide(-f64::from_bits(b));
+            }
+        }
+        for e in edges {
+            for d in -4_i64..=4 {
+                let x = f64::from_bits((e.to_bits() as i64 + d).max(0) as u64);
+                assert_same_wide(x);
+                assert_same_wide(-x);
+            }
+        }
+        let mixed = [0.3, 2.0, -1.2, 1e-9, 6.0, -4.0, 3.1, -5.5];
+        let (s, c) = sincos_wide_lanes(&mixed);
+        for k in 0..mixed.len() {
+            let (es, ec) = libm::sincos(mixed[k]);
+            assert_eq!(
+                (s[k].to_bits(), c[k].to_bits()),
+                (es.to_bits(), ec.to_bits())
+            );
+        }
+        let (s, c) = sincos_wide_lanes(&[f64::NAN]);
+        assert!(s[0].is_nan() && c[0].is_nan());
+    }
 
     fn assert_same_acos(x: f64) {
         let got = acos_lanes(&[x])[0];

@@ -4,7 +4,7 @@
 use std::f64::consts::PI;
 
 use super::super::metric::MetricError;
-use super::super::trig::sincos_lanes;
+use super::super::trig::{sincos_lanes, sincos_wide_lanes};
 use super::{
     Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph,
     beltrami_one_by_one, graph_beltrami,
@@ -107,6 +107,48 @@ impl Builtin {
     }
 }
 
+impl Builtin {
+    /// x at N points: [`ParametricMap::eval`]'s formulas over `f64`, with
+    /// the sines and cosines of [`sincos_wide_lanes`] for angles over a
+    /// whole turn and of [`sincos_lanes`] for the latitudes in [−π/2, π/2]
+    /// (both musl's bits).
+    #[inline]
+    fn positions_of<const N: usize>(self, u: &[f64; N], v: &[f64; N]) -> [[f64; 3]; N] {
+        match self {
+            Builtin::Corkscrew | Builtin::Sphere => {
+                let ((su, cu), (sv, cv)) = (sincos_wide_lanes(u), sincos_lanes(v));
+                let corkscrew = self == Builtin::Corkscrew;
+                std::array::from_fn(|k| {
+                    let z = if corkscrew { sv[k] + u[k] } else { sv[k] };
+                    [cv[k] * cu[k], cv[k] * su[k], z]
+                })
+            }
+            Builtin::Torus => {
+                let ((su, cu), (sv, cv)) = (sincos_wide_lanes(u), sincos_wide_lanes(v));
+                std::array::from_fn(|k| {
+                    let r = cv[k] * TORUS_RR + TORUS_R;
+                    [r * cu[k], r * su[k], sv[k] * TORUS_RR]
+                })
+            }
+            Builtin::Corrugated => {
+                let (su, cu) = sincos_wide_lanes(u);
+                let (s3, _) = sincos_wide_lanes(&v.map(|v| v * 3.0));
+                std::array::from_fn(|k| {
+                    let r = s3[k] * 0.5 + 4.0;
+                    [r * cu[k], r * su[k], v[k]]
+                })
+            }
+            Builtin::Cylinder => {
+                let (su, cu) = sincos_wide_lanes(u);
+                std::array::from_fn(|k| [cu[k], su[k], v[k]])
+            }
+            Builtin::Plane | Builtin::MonkeySaddle | Builtin::Table => {
+                std::array::from_fn(|k| self.eval(u[k], v[k]))
+            }
+        }
+    }
+}
+
 impl ParametricMap for Builtin {
     fn eval<D: Scalar>(&self, u: D, v: D) -> [D; 3] {
         match self {
@@ -140,14 +182,33 @@ impl Surface for Builtin {
     fn periodic(&self) -> [bool; 2] {
         self.periodic_flags()
     }
+    /// `eval` over `f64`, with musl's sines and cosines (the bits of
+    /// `libm::sincos`, as in every closed form of the catalog), so that a
+    /// position is the same on every platform.
     fn position(&self, u: f64, v: f64) -> [f64; 3] {
-        self.eval(u, v)
+        self.positions_of(&[u], &[v])[0]
+    }
+    /// Four nodes at a time through [`Builtin::positions_of`], the rest one
+    /// by one: the same bits as [`Surface::position`].
+    fn positions(&self, uv: &[[f64; 2]], out: &mut [[f64; 3]]) {
+        assert_eq!(uv.len(), out.len(), "one position a point");
+        let mut chunks = uv.chunks_exact(4);
+        let mut outs = out.chunks_exact_mut(4);
+        for (p, o) in (&mut chunks).zip(&mut outs) {
+            let u: [f64; 4] = std::array::from_fn(|k| p[k][0]);
+            let v: [f64; 4] = std::array::from_fn(|k| p[k][1]);
+            o.copy_from_slice(&self.positions_of(&u, &v));
+        }
+        for (p, o) in chunks.remainder().iter().zip(outs.into_remainder()) {
+            *o = self.position(p[0], p[1]);
+        }
     }
     /// Closed-form derivatives: each catalog surface is a product of a few
     /// elementary functions whose derivatives are written out here (one
     /// `tanh`, or one `sin`/`cos` pair per variable), about ten times cheaper
     /// than the three hyper-dual passes of [`jet_of`](super::jet_of) that user formulas use.
     /// The test `closed_form_jets_match_hyper_duals` checks both agree.
+    /// Sines and cosines are musl's, as in [`Surface::position`].
     fn jet(&self, u: f64, v: f64) -> Jet {
         closed_form_jet(*self, u, v)
     }
@@ -307,8 +368,8 @@ fn closed_form_jet(b: Builtin, u: f64, v: f64) -> Jet {
             }
         }
         Builtin::Corrugated => {
-            let (su, cu) = u.sin_cos();
-            let (s3, c3) = (3.0 * v).sin_cos();
+            let (su, cu) = libm::sincos(u);
+            let (s3, c3) = libm::sincos(3.0 * v);
             let (r, rv, rvv) = (4.0 + 0.5 * s3, 1.5 * c3, -4.5 * s3);
             Jet {
                 x: [r * cu, r * su, v],
@@ -320,8 +381,8 @@ fn closed_form_jet(b: Builtin, u: f64, v: f64) -> Jet {
             }
         }
         Builtin::Corkscrew | Builtin::Sphere => {
-            let (su, cu) = u.sin_cos();
-            let (sv, cv) = v.sin_cos();
+            let (su, cu) = libm::sincos(u);
+            let (sv, cv) = libm::sincos(v);
             let corkscrew = b == Builtin::Corkscrew;
             Jet {
                 x: [cv * cu, cv * su, if corkscrew { sv + u } else { sv }],
@@ -333,8 +394,8 @@ fn closed_form_jet(b: Builtin, u: f64, v: f64) -> Jet {
             }
         }
         Builtin::Torus => {
-            let (su, cu) = u.sin_cos();
-            let (sv, cv) = v.sin_cos();
+            let (su, cu) = libm::sincos(u);
+            let (sv, cv) = libm::sincos(v);
             let (r, rv, rvv) = (TORUS_RR * cv + TORUS_R, -TORUS_RR * sv, -TORUS_RR * cv);
             Jet {
                 x: [r * cu, r * su, TORUS_RR * sv],
@@ -346,7 +407,7 @@ fn closed_form_jet(b: Builtin, u: f64, v: f64) -> Jet {
             }
         }
         Builtin::Cylinder => {
-            let (su, cu) = u.sin_cos();
+            let (su, cu) = libm::sincos(u);
             Jet {
                 x: [cu, su, v],
                 xu: [-su, cu, 0.0],
@@ -410,6 +471,45 @@ mod tests {
                     "{} at {p:?}",
                     b.name()
                 );
+            }
+        }
+    }
+
+    /// Batched positions are the point-by-point ones to the bit, both are
+    /// `eval`'s formula (with the platform's sines) to an ulp or two, and
+    /// the trigonometric surfaces' jets hold the same x.
+    #[test]
+    fn positions_are_position_to_the_bit() {
+        for b in Builtin::ALL {
+            let d = b.domain();
+            let n = 41;
+            let uv: Vec<[f64; 2]> = (0..n * n)
+                .map(|i| {
+                    let (a, c) = (
+                        (i % n) as f64 / (n - 1) as f64,
+                        (i / n) as f64 / (n - 1) as f64,
+                    );
+                    [d.u0 + a * (d.u1 - d.u0), d.v0 + c * (d.v1 - d.v0)]
+                })
+                .collect();
+            let mut out = vec![[0.0; 3]; uv.len()];
+            b.positions(&uv, &mut out);
+            for (p, o) in uv.iter().zip(&out) {
+                let x = b.position(p[0], p[1]);
+                assert_eq!(
+                    o.map(f64::to_bits),
+                    x.map(f64::to_bits),
+                    "{} at {p:?}",
+                    b.name()
+                );
+                let e = b.eval(p[0], p[1]);
+                for c in 0..3 {
+                    assert!((x[c] - e[c]).abs() <= 4.0 * f64::EPSILON * e[c].abs().max(1.0));
+                }
+                // the graphs' jets take their heights from their own closed forms
+                if !b.is_explicit() {
+                    assert_eq!(b.jet(p[0], p[1]).x.map(f64::to_bits), x.map(f64::to_bits));
+                }
             }
         }
     }

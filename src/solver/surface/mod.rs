@@ -235,6 +235,15 @@ pub trait Surface: Send + Sync {
     }
     /// x(u, v).
     fn position(&self, u: f64, v: f64) -> [f64; 3];
+    /// [`Surface::position`] at each of `uv`, into `out` (as long): the
+    /// quality asks for every node's position in every iteration; this
+    /// default, compiled for each surface type, calls `position` directly.
+    fn positions(&self, uv: &[[f64; 2]], out: &mut [[f64; 3]]) {
+        assert_eq!(uv.len(), out.len(), "one position a point");
+        for (p, o) in uv.iter().zip(out) {
+            *o = self.position(p[0], p[1]);
+        }
+    }
     /// x(u, v) with its exact first and second derivatives.
     fn jet(&self, u: f64, v: f64) -> Jet;
     /// The Beltrami differentials (F, G) = (Δ_S u, Δ_S v) at (u, v) (paper
