@@ -63,14 +63,6 @@ const CAREFUL_LO: f64 = f64::from_bits(0x3ff9_21fb_0000_0000); // ix == 0x3ff921
 const CAREFUL_HI: f64 = f64::from_bits(0x3ff9_21fc_0000_0000); // msun's careful path
 const TINY: f64 = f64::from_bits(0x3e46_a09e_0000_0000); // ix < 0x3e46a09e, 2⁻²⁷ √2
 
-/// Whether msun's `sincos` takes a path the lanes follow (no reduction, or
-/// the n = ±1 one): false beyond 3π/4, in the careful band about ±π/2, and
-/// for infinities and NaN.
-#[inline]
-fn in_lane_range(a: f64) -> bool {
-    a < NEAR || (a < ONE_QUADRANT && !(CAREFUL_LO..CAREFUL_HI).contains(&a))
-}
-
 /// `if m { a } else { b }` on the bits, with an all-ones or all-zeros mask,
 /// so that the lanes stay branch-free.
 #[inline]
@@ -82,46 +74,6 @@ fn select(m: u64, a: f64, b: f64) -> f64 {
 #[inline]
 fn mask(c: bool) -> u64 {
     (c as u64).wrapping_neg()
-}
-
-/// (sin x, cos x) of every lane, the bits of `libm::sincos`.
-#[inline]
-pub fn sincos_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
-    let mut s = [0.0; N];
-    let mut c = [0.0; N];
-    let mut other = false;
-    for k in 0..N {
-        let xk = x[k];
-        let a = xk.abs();
-        other |= !in_lane_range(a);
-        let near = mask(a < NEAR);
-        let tiny = mask(a < TINY);
-        // the quadrant of a reduced lane: +1 or −1 with the sign of x
-        let n = f64::from_bits(1.0_f64.to_bits() | (xk.to_bits() & (1 << 63)));
-        // msun's __rem_pio2 for n = ±1: z = x − π/2₁, y0 = z − π/2₁ₜ,
-        // y1 = (z − y0) − π/2₁ₜ (added for x < 0; negating a constant is exact)
-        let z = xk - n * PIO2_1;
-        let y0 = z - n * PIO2_1T;
-        let y1 = (z - y0) - n * PIO2_1T;
-        let x0 = select(near, xk, y0);
-        let y = select(near, 0.0, y1);
-        // __kernel_sin(x0, y, iy), iy = 0 without reduction; __kernel_cos
-        let (sin_plain, sin_reduced, cos) = kernels(x0, y);
-        // quadrant 1: (c, −s); quadrant −1 (3 mod 4): (−c, s); a product
-        // with ±1 is exact, signed zeros included
-        let sk = select(near, sin_plain, n * cos);
-        let ck = select(near, cos, -(n * sin_reduced));
-        s[k] = select(tiny, xk, sk);
-        c[k] = select(tiny, 1.0, ck);
-    }
-    if other {
-        for k in 0..N {
-            if !in_lane_range(x[k].abs()) {
-                (s[k], c[k]) = libm::sincos(x[k]);
-            }
-        }
-    }
-    (s, c)
 }
 
 /// msun's range limits for a reduction by n π/2, n = 1 … 4, as bounds on |x|
@@ -152,64 +104,91 @@ const BANDS: [(f64, f64); 4] = [
     ),
 ];
 
-/// Whether msun's `sincos` takes a path [`sincos_wide_lanes`] follows: no
-/// reduction, or one by n π/2 with |n| ≤ 4, out of the careful bands. The
-/// tests are `&`, not `&&`, so that the lanes compare side by side.
+/// Whether msun's `sincos` takes a path the lanes follow: no reduction, or
+/// one by n π/2 with |n| ≤ `STEPS`, out of the careful bands. The tests are
+/// `&`, not `&&`, so that the lanes compare side by side.
 #[inline]
-fn in_wide_range(a: f64) -> bool {
-    let mut ok = a < WIDE_END;
-    for (lo, hi) in BANDS {
+fn in_lane_range<const STEPS: usize>(a: f64) -> bool {
+    let end = if STEPS == 1 { ONE_QUADRANT } else { WIDE_END };
+    let mut ok = a < end;
+    for &(lo, hi) in &BANDS[..STEPS] {
         ok &= !((a >= lo) & (a < hi));
     }
     ok
 }
 
-/// [`sincos_lanes`] for arguments up to |x| ≲ 9π/4 (an angle over a whole
-/// turn, such as u on [0, 2π]): msun's reductions by n π/2 for |n| ≤ 4, each
-/// one subtraction of n times the head and the tail of π/2, and the
-/// quadrant n mod 4's swap and signs as selects. The bits of `libm::sincos`;
-/// what lies beyond goes to it.
+/// (sin x, cos x) of every lane, the bits of `libm::sincos`, for |x| ≲ 3π/4
+/// in the lanes (msun's reduction by ±π/2 at most), beyond by `libm`.
+#[inline]
+pub fn sincos_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
+    sincos_reduced::<N, 1>(x)
+}
+
+/// [`sincos_lanes`] for arguments up to |x| ≲ 9π/4 in the lanes (an angle
+/// over a whole turn, such as u on [0, 2π]): msun's reductions by n π/2 for
+/// |n| ≤ 4.
 #[inline]
 pub fn sincos_wide_lanes<const N: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
+    sincos_reduced::<N, 4>(x)
+}
+
+/// msun's `sincos` on N lanes with its reductions by n π/2 for |n| ≤ `STEPS`,
+/// each one subtraction of n times the head and the tail of π/2, and the
+/// quadrant n mod 4's swap and signs as selects; what lies beyond goes to
+/// `libm::sincos`.
+#[inline(always)]
+fn sincos_reduced<const N: usize, const STEPS: usize>(x: &[f64; N]) -> ([f64; N], [f64; N]) {
     let mut s = [0.0; N];
     let mut c = [0.0; N];
     let mut other = false;
     for k in 0..N {
         let xk = x[k];
         let a = xk.abs();
-        other |= !in_wide_range(a);
+        other |= !in_lane_range::<STEPS>(a);
         let near = mask(a < NEAR);
         let tiny = mask(a < TINY);
         // |n|: how many of msun's limits |x| passes; n has the sign of x
         let mut m = 0.0;
-        for limit in WIDE {
+        for &limit in &WIDE[..STEPS] {
             m += select(mask(a >= limit), 1.0, 0.0);
         }
         let negative = mask(xk.is_sign_negative());
         let n = f64::from_bits(m.to_bits() | (xk.to_bits() & (1 << 63)));
         // z = x − n π/2₁ (exact), y0 = z − n π/2₁ₜ, y1 = (z − y0) − n π/2₁ₜ
+        // (msun's products; for x < 0 their negations, which are exact)
         let z = xk - n * PIO2_1;
         let y0 = z - n * PIO2_1T;
         let y1 = (z - y0) - n * PIO2_1T;
         let x0 = select(near, xk, y0);
         let y = select(near, 0.0, y1);
+        // __kernel_sin(x0, y, iy), iy = 0 without reduction; __kernel_cos
         let (sin_plain, sin_reduced, cos) = kernels(x0, y);
-        let sin = select(near, sin_plain, sin_reduced);
         // q = n mod 4: (s, c), (c, −s), (−s, −c), (−c, s); a product with
         // ±1 is exact, signed zeros included
-        let q = select(negative, 4.0 - m, m);
-        let q = select(mask(q == 4.0), 0.0, q);
-        let odd = mask((q == 1.0) | (q == 3.0));
-        let sin_sign = select(mask(q >= 2.0), -1.0, 1.0);
-        let cos_sign = select(mask((q == 1.0) | (q == 2.0)), -1.0, 1.0);
-        let sk = sin_sign * select(odd, cos, sin);
-        let ck = cos_sign * select(odd, sin, cos);
+        let (sk, ck) = if STEPS == 1 {
+            // a reduced lane has n = ±1: (c, −s) or (−c, s)
+            (
+                select(near, sin_plain, n * cos),
+                select(near, cos, -(n * sin_reduced)),
+            )
+        } else {
+            let sin = select(near, sin_plain, sin_reduced);
+            let q = select(negative, 4.0 - m, m);
+            let q = select(mask(q == 4.0), 0.0, q);
+            let odd = mask((q == 1.0) | (q == 3.0));
+            let sin_sign = select(mask(q >= 2.0), -1.0, 1.0);
+            let cos_sign = select(mask((q == 1.0) | (q == 2.0)), -1.0, 1.0);
+            (
+                sin_sign * select(odd, cos, sin),
+                cos_sign * select(odd, sin, cos),
+            )
+        };
         s[k] = select(tiny, xk, sk);
         c[k] = select(tiny, 1.0, ck);
     }
     if other {
         for k in 0..N {
-            if !in_wide_range(x[k].abs()) {
+            if !in_lane_range::<STEPS>(x[k].abs()) {
                 (s[k], c[k]) = libm::sincos(x[k]);
             }
         }
@@ -291,76 +270,101 @@ pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
 mod tests {
     use super::*;
 
-    fn assert_same_wide(x: f64) {
-        let (s, c) = sincos_wide_lanes(&[x]);
+    /// A lanes function of sines and cosines, on N lanes.
+    type SinCos<const N: usize> = fn(&[f64; N]) -> ([f64; N], [f64; N]);
+
+    /// `f` gives libm's bits at x (NaN for NaN).
+    fn assert_sincos_is_libm(f: SinCos<1>, x: f64) {
+        let (s, c) = f(&[x]);
         let (es, ec) = libm::sincos(x);
-        assert_eq!(
-            (s[0].to_bits(), c[0].to_bits()),
-            (es.to_bits(), ec.to_bits()),
-            "wide sincos({x:e}) = ({}, {}), libm ({es}, {ec})",
+        let same = |a: f64, b: f64| a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan());
+        assert!(
+            same(s[0], es) && same(c[0], ec),
+            "sincos({x:e}) = ({}, {}), libm ({es}, {ec})",
             s[0],
             c[0]
         );
     }
 
-    /// The wide lanes are libm's bits: a dense sweep over [−8, 8], every
-    /// range limit and careful band a few ulps either side and the bands
-    /// densely, and mixed lanes in one call.
-    #[test]
-    fn wide_lanes_are_libm_sincos_to_the_bit() {
+    /// A dense sweep over [−to, to]; the `edges` and the careful `bands`'
+    /// ends a few ulps either side, both signs; the bands themselves densely.
+    fn sweep(check: impl Fn(f64), to: f64, edges: &[f64], bands: &[(f64, f64)]) {
         let n = 800_000;
         for i in 0..=n {
-            assert_same_wide(-8.0 + 16.0 * i as f64 / n as f64);
+            check(-to + 2.0 * to * i as f64 / n as f64);
         }
-        let mut edges = vec![0.0, 5e-324, TINY, WIDE_END, 1e300, f64::INFINITY];
-        edges.extend(WIDE);
-        for (lo, hi) in BANDS {
+        let mut edges = edges.to_vec();
+        for &(lo, hi) in bands {
             edges.extend([lo, hi]);
             let (lo, hi) = (lo.to_bits() - (1 << 28), hi.to_bits() + (1 << 28));
             for b in (lo..hi).step_by(((hi - lo) / 20_000) as usize) {
-                assert_same_wide(f64::from_bits(b));
-                assert_same_wide(-f64::from_bits(b));
+                check(f64::from_bits(b));
+                check(-f64::from_bits(b));
             }
         }
         for e in edges {
             for d in -4_i64..=4 {
                 let x = f64::from_bits((e.to_bits() as i64 + d).max(0) as u64);
-                assert_same_wide(x);
-                assert_same_wide(-x);
+                check(x);
+                check(-x);
             }
         }
-        let mixed = [0.3, 2.0, -1.2, 1e-9, 6.0, -4.0, 3.1, -5.5];
-        let (s, c) = sincos_wide_lanes(&mixed);
-        for k in 0..mixed.len() {
+        check(f64::NAN);
+    }
+
+    /// Several lanes at once, of mixed ranges, are each libm's bits.
+    fn assert_mixed_lanes_are_libm<const N: usize>(f: SinCos<N>) {
+        let mixed: [f64; N] = std::array::from_fn(|k| (k as f64 * 1.37 - 2.9) * 1.9);
+        let (s, c) = f(&mixed);
+        for k in 0..N {
             let (es, ec) = libm::sincos(mixed[k]);
             assert_eq!(
                 (s[k].to_bits(), c[k].to_bits()),
                 (es.to_bits(), ec.to_bits())
             );
         }
-        let (s, c) = sincos_wide_lanes(&[f64::NAN]);
-        assert!(s[0].is_nan() && c[0].is_nan());
     }
 
-    fn assert_same_acos(x: f64) {
-        let got = acos_lanes(&[x])[0];
-        let want = libm::acos(x);
-        assert!(
-            got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
-            "acos({x:e}) = {got}, libm {want}"
-        );
+    const SINCOS_EDGES: [f64; 7] = [
+        0.0,
+        5e-324,
+        f64::MIN_POSITIVE,
+        TINY,
+        WIDE_END,
+        1e300,
+        f64::INFINITY,
+    ];
+
+    /// [`sincos_lanes`] is libm's bits everywhere: π/4, 3π/4 and the band
+    /// about π/2 inside its range, and beyond it, where lanes go to libm.
+    #[test]
+    fn lanes_are_libm_sincos_to_the_bit() {
+        let check = |x| assert_sincos_is_libm(sincos_lanes, x);
+        sweep(check, 8.0, &[&SINCOS_EDGES[..], &WIDE[..]].concat(), &BANDS);
+        assert_mixed_lanes_are_libm::<8>(sincos_lanes);
     }
 
-    /// Every lane is libm's acos to the bit: a dense sweep over [−1.1, 1.1]
-    /// and the edges of msun's ranges (±½, ±1, 2⁻⁵⁷, zeros), a few ulps
-    /// either side, with NaN and infinities.
+    /// [`sincos_wide_lanes`] likewise, over its reductions up to 9π/4 and
+    /// all four careful bands.
+    #[test]
+    fn wide_lanes_are_libm_sincos_to_the_bit() {
+        let check = |x| assert_sincos_is_libm(sincos_wide_lanes, x);
+        sweep(check, 8.0, &[&SINCOS_EDGES[..], &WIDE[..]].concat(), &BANDS);
+        assert_mixed_lanes_are_libm::<8>(sincos_wide_lanes);
+    }
+
+    /// [`acos_lanes`] is libm's acos to the bit: over [−1.1, 1.1], msun's
+    /// range edges (±½, ±1, 2⁻⁵⁷, zeros), NaN and infinities.
     #[test]
     fn lanes_are_libm_acos_to_the_bit() {
-        let n = 400_000;
-        for i in 0..=n {
-            assert_same_acos(-1.1 + 2.2 * i as f64 / n as f64);
-        }
-        for e in [
+        let check = |x: f64| {
+            let (got, want) = (acos_lanes(&[x])[0], libm::acos(x));
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "acos({x:e}) = {got}, libm {want}"
+            );
+        };
+        let edges = [
             0.0,
             5e-324,
             0.5,
@@ -368,93 +372,14 @@ mod tests {
             f64::from_bits(0x3c60_0000_0000_0000),
             ACOS_TINY,
             1e-300,
-        ] {
-            for d in -4_i64..=4 {
-                let x = f64::from_bits((e.to_bits() as i64 + d).max(0) as u64);
-                assert_same_acos(x);
-                assert_same_acos(-x);
-            }
-        }
-        for x in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, 2.0] {
-            assert_same_acos(x);
-        }
+            2.0,
+            f64::INFINITY,
+        ];
+        sweep(check, 1.1, &edges, &[]);
         let mixed = [0.3, -0.7, 0.9, -1.0];
         let got = acos_lanes(&mixed);
         for k in 0..4 {
             assert_eq!(got[k].to_bits(), libm::acos(mixed[k]).to_bits());
         }
-    }
-
-    fn assert_same_bits(x: f64) {
-        let (s, c) = sincos_lanes(&[x]);
-        let (es, ec) = libm::sincos(x);
-        assert_eq!(
-            (s[0].to_bits(), c[0].to_bits()),
-            (es.to_bits(), ec.to_bits()),
-            "sincos({x:e}) = ({}, {}), libm ({es}, {ec})",
-            s[0],
-            c[0]
-        );
-    }
-
-    /// Every lane is libm's bits: a dense sweep over [−3, 3] (both sides of
-    /// π/4, 3π/4 and the careful band around π/2), and beyond it, where
-    /// lanes go to libm itself.
-    #[test]
-    fn lanes_are_libm_sincos_to_the_bit() {
-        let n = 400_000;
-        for i in 0..=n {
-            let x = -3.5 + 7.0 * i as f64 / n as f64;
-            assert_same_bits(x);
-        }
-        // four lanes at once, mixed ranges in one call
-        let mixed = [0.3, 2.0, -1.2, 1e-9];
-        let (s, c) = sincos_lanes(&mixed);
-        for k in 0..4 {
-            let (es, ec) = libm::sincos(mixed[k]);
-            assert_eq!(
-                (s[k].to_bits(), c[k].to_bits()),
-                (es.to_bits(), ec.to_bits())
-            );
-        }
-    }
-
-    /// The edges of every branch, a few ulps either side: the range limits
-    /// of msun's high-word tests, ±π/2 (the careful band), zeros, the tiny
-    /// limit, subnormals, infinities and NaN.
-    #[test]
-    fn lanes_are_libm_sincos_at_the_edges() {
-        let edges = [
-            0.0,
-            f64::MIN_POSITIVE,
-            5e-324,
-            f64::from_bits(0x3e46_a09e_0000_0000),
-            std::f64::consts::FRAC_PI_4,
-            f64::from_bits(0x3fe9_21fb_ffff_ffff),
-            f64::from_bits(0x3fe9_21fc_0000_0000),
-            std::f64::consts::FRAC_PI_2,
-            f64::from_bits(0x3ff9_21fb_0000_0000),
-            f64::from_bits(0x3ff9_21fc_0000_0000),
-            3.0 * std::f64::consts::FRAC_PI_4,
-            f64::from_bits(0x4002_d97c_ffff_ffff),
-            f64::from_bits(0x4002_d97d_0000_0000),
-            std::f64::consts::PI,
-            1e300,
-            f64::INFINITY,
-        ];
-        for e in edges {
-            for d in -4_i64..=4 {
-                let x = f64::from_bits((e.to_bits() as i64 + d).max(0) as u64);
-                assert_same_bits(x);
-                assert_same_bits(-x);
-            }
-        }
-        // msun's careful band about π/2 (high word 0x3ff921fb), densely
-        let (lo, hi) = (0x3ff9_21fa_f000_0000_u64, 0x3ff9_21fc_1000_0000_u64);
-        for b in (lo..hi).step_by(((hi - lo) / 20_000) as usize) {
-            assert_same_bits(f64::from_bits(b));
-        }
-        let (s, c) = sincos_lanes(&[f64::NAN]);
-        assert!(s[0].is_nan() && c[0].is_nan());
     }
 }

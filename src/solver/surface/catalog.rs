@@ -448,16 +448,11 @@ mod tests {
     #[test]
     fn beltrami_points_are_beltrami_to_the_bit() {
         for b in Builtin::ALL {
-            let d = b.domain();
-            let n = 37;
-            let points: Vec<[f64; 2]> = (0..n * n)
-                .map(|i| {
-                    let (a, c) = (
-                        (i % n) as f64 / (n - 1) as f64,
-                        (i / n) as f64 / (n - 1) as f64,
-                    );
-                    [d.u0 + a * (d.u1 - d.u0), d.v0 + c * (d.v1 - d.v0)]
-                })
+            // 37 × 37 points: an odd count, so some go one by one after the batches
+            let points: Vec<[f64; 2]> = b
+                .domain()
+                .grid(36)
+                .map(|(u, v)| [u, v])
                 // stay off the sphere's poles, where tan v is unbounded
                 .filter(|p| b != Builtin::Sphere || p[1].abs() < 1.5)
                 .collect();
@@ -481,17 +476,7 @@ mod tests {
     #[test]
     fn positions_are_position_to_the_bit() {
         for b in Builtin::ALL {
-            let d = b.domain();
-            let n = 41;
-            let uv: Vec<[f64; 2]> = (0..n * n)
-                .map(|i| {
-                    let (a, c) = (
-                        (i % n) as f64 / (n - 1) as f64,
-                        (i / n) as f64 / (n - 1) as f64,
-                    );
-                    [d.u0 + a * (d.u1 - d.u0), d.v0 + c * (d.v1 - d.v0)]
-                })
-                .collect();
+            let uv: Vec<[f64; 2]> = b.domain().grid(40).map(|(u, v)| [u, v]).collect();
             let mut out = vec![[0.0; 3]; uv.len()];
             b.positions(&uv, &mut out);
             for (p, o) in uv.iter().zip(&out) {
