@@ -1,24 +1,27 @@
 //! Sines and cosines, and arc cosines, of several arguments at once, bit
 //! for bit those of musl's `sincos` and `acos` (the `libm` crate, from
 //! FreeBSD's msun): for the surfaces whose (F, G) of Eq. 14 are
-//! trigonometric in v, and for the corner angles of the quality.
+//! trigonometric in v, for the catalog's positions, and for the corner
+//! angles of the quality.
 //!
 //! The assembly asks for (F, G) at the four quadrature points of every quad
 //! in every iteration, and one call of `libm::sincos` costs about 85
 //! instructions, most of them branches on the argument's range and the
-//! call itself. Here the four arguments go through the same operations
-//! side by side, with the range branches turned into selects, which the
-//! compiler pairs into SIMD arithmetic:
+//! call itself. Here the arguments go through the same operations side by
+//! side, with the range branches turned into selects, which the compiler
+//! pairs into SIMD arithmetic:
 //! - |x| ≲ π/4: no reduction, the kernels on (x, 0);
-//! - π/4 ≲ |x| ≲ 3π/4: one subtraction of the 33-bit and the tail parts of
-//!   π/2 (msun's `__rem_pio2` for n = ±1), the kernels on the head and tail
-//!   of the remainder and the quadrant's swap;
+//! - beyond, up to 3π/4 ([`sincos_lanes`]) or 9π/4 ([`sincos_wide_lanes`]):
+//!   one subtraction of n times the 33-bit head and the tail of π/2
+//!   (msun's `__rem_pio2` for |n| ≤ 1 or 4), the kernels on the head and
+//!   tail of the remainder, and the quadrant's swap and signs;
 //! - |x| < 2⁻²⁷ √2: (x, 1).
 //!
-//! An argument outside these (beyond 3π/4, close enough to ±π/2 that msun
-//! takes its careful path, or not finite) is handed to `libm::sincos` on
-//! its own, so every lane is the same bits as `libm::sincos` for every
-//! argument; the tests compare them over the whole range and its edges.
+//! An argument outside these (beyond the range, close enough to a multiple
+//! of π/2 that msun takes its careful path, or not finite) is handed to
+//! `libm::sincos` on its own, so every lane is the same bits as
+//! `libm::sincos` for every argument; the tests compare them over the
+//! whole range and its edges. [`acos_lanes`] does the same for `acos`.
 
 /// msun's `e_acos.c`: π/2 in two parts, and its rational R(z)'s coefficients.
 const PIO2_HI: f64 = f64::from_bits(0x3ff9_21fb_5444_2d18);
