@@ -118,7 +118,7 @@ fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// bit, with each edge formed and measured once rather than once for each
 /// of the two corners it bounds: corner k sees edge k (to the next node) and
 /// edge k − 1 reversed, and reversing an edge only flips signs. The arc
-/// cosines of a cell's corners are taken together ([`acos_lanes`]).
+/// cosines of a cell's corners are taken together (`trig::acos_lanes`).
 #[inline]
 pub fn corner_angles_deg(cell: &Cell, xyz: &[[f64; 3]]) -> ([Option<f64>; 4], usize) {
     match cell {

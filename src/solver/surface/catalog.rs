@@ -188,7 +188,7 @@ impl Surface for Builtin {
     fn position(&self, u: f64, v: f64) -> [f64; 3] {
         self.positions_of(&[u], &[v])[0]
     }
-    /// Four nodes at a time through [`Builtin::positions_of`], the rest one
+    /// Four nodes at a time through `Builtin::positions_of`, the rest one
     /// by one: the same bits as [`Surface::position`].
     fn positions(&self, uv: &[[f64; 2]], out: &mut [[f64; 3]]) {
         assert_eq!(uv.len(), out.len(), "one position a point");
@@ -257,7 +257,7 @@ impl Surface for Builtin {
         }
     }
     /// The corkscrew's and the torus's (F, G) depend on sin v and cos v
-    /// alone: four points at a time take them from [`sincos_lanes`], the
+    /// alone: four points at a time take them from `trig::sincos_lanes`, the
     /// bits of `libm::sincos` without its branches and call, and so the
     /// bits of [`Surface::beltrami`] (the test
     /// `beltrami_points_are_beltrami_to_the_bit` holds it). Every other
