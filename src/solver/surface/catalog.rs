@@ -227,14 +227,14 @@ impl Surface for Builtin {
             // h = 1, h_uu = 1 + cos²v, h_uv = cos v, h_vv = 1
             Builtin::Corkscrew => {
                 let (sv, cv) = libm::sincos(v);
-                [sv, -2.0 * sv * cv]
+                corkscrew_beltrami(sv, cv)
             }
             // h_uu = cos²v, h_uv = 0, h_vv = 1, √h = cos v
             Builtin::Sphere => [0.0, -v.tan()],
             // h_uu = ρ², h_uv = 0, h_vv = r², √h = r ρ, ρ = R + r cos v
             Builtin::Torus => {
                 let (sv, cv) = libm::sincos(v);
-                [0.0, -sv / (TORUS_RR * (TORUS_R + TORUS_RR * cv))]
+                torus_beltrami(sv, cv)
             }
             // ρ = 4 + ½ sin 3v: h_uu = ρ², h_uv = 0, h_vv = 1 + ρ'², √h = ρ s
             // with s² = 1 + ρ'²: G = ρ' (s² − ρ ρ'') / (ρ s⁴)
@@ -275,9 +275,9 @@ impl Surface for Builtin {
                 let (sv, cv) = sincos_lanes(&v);
                 for k in 0..4 {
                     o[k] = if *self == Builtin::Corkscrew {
-                        [sv[k], -2.0 * sv[k] * cv[k]]
+                        corkscrew_beltrami(sv[k], cv[k])
                     } else {
-                        [0.0, -sv[k] / (TORUS_RR * (TORUS_R + TORUS_RR * cv[k]))]
+                        torus_beltrami(sv[k], cv[k])
                     };
                 }
                 if let Some(k) = (0..4).find(|&k| !o[k].iter().all(|x| x.is_finite())) {
@@ -418,6 +418,19 @@ fn closed_form_jet(b: Builtin, u: f64, v: f64) -> Jet {
             }
         }
     }
+}
+
+/// The corkscrew's (F, G) of Eq. 14 from sin v and cos v (h = 1,
+/// h_uu = 1 + cos²v, h_uv = cos v, h_vv = 1).
+#[inline]
+fn corkscrew_beltrami(sv: f64, cv: f64) -> [f64; 2] {
+    [sv, -2.0 * sv * cv]
+}
+
+/// The torus's (F, G) of Eq. 14 from sin v and cos v (ρ = R + r cos v).
+#[inline]
+fn torus_beltrami(sv: f64, cv: f64) -> [f64; 2] {
+    [0.0, -sv / (TORUS_RR * (TORUS_R + TORUS_RR * cv))]
 }
 
 /// The whole built-in catalog, for listings.
