@@ -1,8 +1,8 @@
-//! Sines and cosines, and arc cosines, of several arguments at once, bit
-//! for bit those of musl's `sincos` and `acos` (the `libm` crate, from
-//! FreeBSD's msun): for the surfaces whose (F, G) of Eq. 14 are
-//! trigonometric in v, for the catalog's positions, and for the corner
-//! angles of the quality.
+//! Sines and cosines, arc cosines and exponentials of several arguments at
+//! once, bit for bit those of musl's `sincos`, `acos` and `exp` (the `libm`
+//! crate, from FreeBSD's msun): for the surfaces whose (F, G) of Eq. 14 are
+//! trigonometric in v, for the table's tanh and sech², for the catalog's
+//! positions, and for the corner angles of the quality.
 //!
 //! The assembly asks for (F, G) at the four quadrature points of every quad
 //! in every iteration, and one call of `libm::sincos` costs about 85
@@ -21,7 +21,8 @@
 //! of π/2 that msun takes its careful path, or not finite) is handed to
 //! `libm::sincos` on its own, so every lane is the same bits as
 //! `libm::sincos` for every argument; the tests compare them over the
-//! whole range and its edges. [`acos_lanes`] does the same for `acos`.
+//! whole range and its edges. [`acos_lanes`] and [`exp_lanes`] do the
+//! same for `acos` and `exp`.
 
 /// msun's `e_acos.c`: π/2 in two parts, and its rational R(z)'s coefficients.
 const PIO2_HI: f64 = f64::from_bits(0x3ff9_21fb_5444_2d18);
@@ -269,6 +270,77 @@ pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
     out
 }
 
+/// msun's `e_exp.c`: ln 2 in two parts, 1/ln 2, and the coefficients of
+/// its rational approximation R(r²) on [0, ½ ln 2].
+const LN2HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+const LN2LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+const INVLN2: f64 = f64::from_bits(0x3ff7_1547_652b_82fe);
+const P1: f64 = f64::from_bits(0x3fc5_5555_5555_553e);
+const P2: f64 = f64::from_bits(0xbf66_c16c_16be_bd93);
+const P3: f64 = f64::from_bits(0x3f11_566a_af25_de2c);
+const P4: f64 = f64::from_bits(0xbebb_bd41_c5d2_6bf1);
+const P5: f64 = f64::from_bits(0x3e66_3769_72be_a4d0);
+/// msun's `exp` ranges as bounds on |x| (high words above 0x3e300000,
+/// 0x3fd62e42, at least 0x3ff0a2b2, below 0x4086232b): 2⁻²⁸, ½ ln 2,
+/// 1.5 ln 2, and 708.39, beyond which it over- or underflows.
+const EXP_TINY: f64 = f64::from_bits(0x3e30_0001_0000_0000);
+const EXP_HALF_LN2: f64 = f64::from_bits(0x3fd6_2e43_0000_0000);
+const EXP_ONE_AND_HALF_LN2: f64 = f64::from_bits(0x3ff0_a2b2_0000_0000);
+const EXP_END: f64 = f64::from_bits(0x4086_232b_0000_0000);
+
+/// Whether |x| = `a` is inside msun's `exp` ranges that the lanes follow
+/// (false from 708.39 on, where it over- or underflows, and for NaN).
+#[inline]
+fn exp_in_lane_range(a: f64) -> bool {
+    a < EXP_END
+}
+
+/// eˣ of every lane, the bits of `libm::exp`.
+///
+/// msun's reduction x = k ln 2 + r with |r| ≤ ½ ln 2 (k = 0 for
+/// |x| ≤ ½ ln 2, ±1 up to 1.5 ln 2, else the truncation of x/ln 2 ± ½), the
+/// rational approximation on r, and the scale 2ᵏ, which for |x| < 708.39
+/// is a normal number, so msun's `scalbn` is the one product y · 2ᵏ (and
+/// y itself at k = 0). |x| ≤ 2⁻²⁸ gives 1 + x; from 708.39 on, and NaN,
+/// go to `libm::exp`.
+#[inline]
+pub fn exp_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
+    let mut out = [0.0; N];
+    let mut other = false;
+    for k in 0..N {
+        let xk = x[k];
+        let a = xk.abs();
+        other |= !exp_in_lane_range(a);
+        let half = f64::from_bits(0.5f64.to_bits() | (xk.to_bits() & (1 << 63)));
+        let one = f64::from_bits(1.0f64.to_bits() | (xk.to_bits() & (1 << 63)));
+        // in the lanes' range |x/ln 2 ± ½| < 1023: the cast truncates as C's
+        let truncated = ((INVLN2 * xk + half) as i32) as f64;
+        let n = select(
+            mask(a >= EXP_ONE_AND_HALF_LN2),
+            truncated,
+            select(mask(a >= EXP_HALF_LN2), one, 0.0),
+        );
+        // n ln2hi is exact; at n = 0, hi = x and lo = +0 as in msun
+        let hi = xk - n * LN2HI;
+        let lo = n * LN2LO;
+        let r = hi - lo;
+        let rr = r * r;
+        let c = r - rr * (P1 + rr * (P2 + rr * (P3 + rr * (P4 + rr * P5))));
+        let y = 1.0 + (r * c / (2.0 - c) - lo + hi);
+        // 2ⁿ from its exponent bits (n is an integer in [−1022, 1022] here)
+        let scale = f64::from_bits((((n as i64) + 0x3ff) as u64 & 0x7ff) << 52);
+        out[k] = select(mask(a < EXP_TINY), 1.0 + xk, y * scale);
+    }
+    if other {
+        for k in 0..N {
+            if !exp_in_lane_range(x[k].abs()) {
+                out[k] = libm::exp(x[k]);
+            }
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,6 +385,20 @@ mod tests {
             }
         }
         check(f64::NAN);
+    }
+
+    /// One lane of `lanes` gives libm's `f` to the bit at x (NaN for NaN).
+    fn assert_one_lane_is_libm(
+        name: &str,
+        lanes: fn(&[f64; 1]) -> [f64; 1],
+        f: fn(f64) -> f64,
+        x: f64,
+    ) {
+        let (got, want) = (lanes(&[x])[0], f(x));
+        assert!(
+            got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+            "{name}({x:e}) = {got:e}, libm {want:e}"
+        );
     }
 
     /// Several lanes at once, of mixed ranges, are each libm's bits.
@@ -360,13 +446,7 @@ mod tests {
     /// range edges (±½, ±1, 2⁻⁵⁷, zeros), NaN and infinities.
     #[test]
     fn lanes_are_libm_acos_to_the_bit() {
-        let check = |x: f64| {
-            let (got, want) = (acos_lanes(&[x])[0], libm::acos(x));
-            assert!(
-                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
-                "acos({x:e}) = {got}, libm {want}"
-            );
-        };
+        let check = |x| assert_one_lane_is_libm("acos", acos_lanes, libm::acos, x);
         let edges = [
             0.0,
             5e-324,
@@ -383,6 +463,43 @@ mod tests {
         let got = acos_lanes(&mixed);
         for k in 0..4 {
             assert_eq!(got[k].to_bits(), libm::acos(mixed[k]).to_bits());
+        }
+    }
+
+    /// [`exp_lanes`] is libm's exp to the bit: over [−40, 40] (the table's
+    /// arguments are in [−70, 0]), the far ends up to ±750, msun's range
+    /// edges (2⁻²⁸, ½ ln 2, 1.5 ln 2, 708.39, overflow and underflow), zeros,
+    /// NaN and infinities.
+    #[test]
+    fn lanes_are_libm_exp_to_the_bit() {
+        let check = |x| assert_one_lane_is_libm("exp", exp_lanes, libm::exp, x);
+        let edges = [
+            0.0,
+            5e-324,
+            f64::MIN_POSITIVE,
+            f64::from_bits(0x3e30_0000_ffff_ffff),
+            EXP_TINY,
+            f64::from_bits(0x3fd6_2e42_ffff_ffff),
+            EXP_HALF_LN2,
+            0.5 * std::f64::consts::LN_2,
+            1.5 * std::f64::consts::LN_2,
+            EXP_ONE_AND_HALF_LN2,
+            std::f64::consts::LN_2,
+            1.0,
+            700.0,
+            708.0,
+            f64::from_bits(0x4086_232a_ffff_ffff),
+            EXP_END,
+            709.782_712_893_384,
+            745.133_219_101_941_1,
+            f64::INFINITY,
+        ];
+        sweep(check, 40.0, &edges, &[]);
+        sweep(check, 750.0, &[], &[]);
+        let mixed = [-35.0, -0.2, 1e-9, 3.0, -708.0, 0.4, -1.2, 12.5];
+        let got = exp_lanes(&mixed);
+        for k in 0..8 {
+            assert_eq!(got[k].to_bits(), libm::exp(mixed[k]).to_bits());
         }
     }
 }

@@ -4,7 +4,7 @@
 use std::f64::consts::PI;
 
 use super::super::metric::MetricError;
-use super::super::trig::{sincos_lanes, sincos_wide_lanes};
+use super::super::trig::{exp_lanes, sincos_lanes, sincos_wide_lanes};
 use super::{
     Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph,
     beltrami_one_by_one, graph_beltrami,
@@ -111,7 +111,8 @@ impl Builtin {
     /// x at N points: [`ParametricMap::eval`]'s formulas over `f64`, with
     /// the sines and cosines of [`sincos_wide_lanes`] for angles over a
     /// whole turn and of [`sincos_lanes`] for the latitudes in [−π/2, π/2]
-    /// (both musl's bits).
+    /// (both musl's bits), and the table's height from `table_heights`
+    /// (musl's `exp`), the jet's own, not `eval`'s tanh.
     #[inline]
     fn positions_of<const N: usize>(self, u: &[f64; N], v: &[f64; N]) -> [[f64; 3]; N] {
         match self {
@@ -142,7 +143,12 @@ impl Builtin {
                 let (su, cu) = sincos_wide_lanes(u);
                 std::array::from_fn(|k| [cu[k], su[k], v[k]])
             }
-            Builtin::Plane | Builtin::MonkeySaddle | Builtin::Table => {
+            // the height of the jet's closed form, not `eval`'s tanh
+            Builtin::Table => {
+                let z = table_heights(u, v);
+                std::array::from_fn(|k| [u[k], v[k], z[k][0]])
+            }
+            Builtin::Plane | Builtin::MonkeySaddle => {
                 std::array::from_fn(|k| self.eval(u[k], v[k]))
             }
         }
@@ -183,8 +189,9 @@ impl Surface for Builtin {
         self.periodic_flags()
     }
     /// `eval` over `f64`, with musl's sines and cosines (the bits of
-    /// `libm::sincos`, as in every closed form of the catalog), so that a
-    /// position is the same on every platform.
+    /// `libm::sincos`, as in every closed form of the catalog) and the
+    /// table's height from musl's `exp` as in its jet, so that a position
+    /// is the same on every platform.
     fn position(&self, u: f64, v: f64) -> [f64; 3] {
         self.positions_of(&[u], &[v])[0]
     }
@@ -205,10 +212,10 @@ impl Surface for Builtin {
     }
     /// Closed-form derivatives: each catalog surface is a product of a few
     /// elementary functions whose derivatives are written out here (one
-    /// `tanh`, or one `sin`/`cos` pair per variable), about ten times cheaper
+    /// exponential, or one `sin`/`cos` pair per variable), about ten times cheaper
     /// than the three hyper-dual passes of [`jet_of`](super::jet_of) that user formulas use.
     /// The test `closed_form_jets_match_hyper_duals` checks both agree.
-    /// Sines and cosines are musl's, as in [`Surface::position`].
+    /// Sines, cosines and exponentials are musl's, as in [`Surface::position`].
     fn jet(&self, u: f64, v: f64) -> Jet {
         closed_form_jet(*self, u, v)
     }
@@ -217,9 +224,10 @@ impl Surface for Builtin {
     /// the general form on the jet); the graphs use their height's closed-form
     /// derivatives in [`beltrami_of_graph`].
     ///
-    /// Sines and cosines here are musl's (the `libm` crate): within 1 ulp
-    /// like glibc's, and faster, with no rounding-mode save and restore; the
-    /// assembly asks for (F, G) at every quadrature point of every iteration.
+    /// Sines, cosines and exponentials here are musl's (the `libm` crate):
+    /// within 1 ulp like glibc's, and faster, with no rounding-mode save
+    /// and restore; the assembly asks for (F, G) at every quadrature point
+    /// of every iteration.
     fn beltrami(&self, u: f64, v: f64) -> Result<[f64; 2], MetricError> {
         let fg = match self {
             // flat and isometric in (u, v)
@@ -260,8 +268,10 @@ impl Surface for Builtin {
     /// alone: four points at a time take them from `trig::sincos_lanes`, the
     /// bits of `libm::sincos` without its branches and call, and so the
     /// bits of [`Surface::beltrami`] (the test
-    /// `beltrami_points_are_beltrami_to_the_bit` holds it). Every other
-    /// surface, and the points left over, go one by one.
+    /// `beltrami_points_are_beltrami_to_the_bit` holds it). The table's
+    /// come four at a time from its heights' lanes (`table_heights`, with
+    /// `trig::exp_lanes`). Every other surface, and the points left over,
+    /// go one by one.
     fn beltrami_points(
         &self,
         points: &[[f64; 2]],
@@ -269,16 +279,25 @@ impl Surface for Builtin {
     ) -> Result<(), MetricError> {
         assert_eq!(points.len(), out.len(), "one (F, G) a point");
         let mut done = 0;
-        if matches!(self, Builtin::Corkscrew | Builtin::Torus) {
+        if matches!(self, Builtin::Corkscrew | Builtin::Torus | Builtin::Table) {
             for (p, o) in points.chunks_exact(4).zip(out.chunks_exact_mut(4)) {
                 let v: [f64; 4] = std::array::from_fn(|k| p[k][1]);
-                let (sv, cv) = sincos_lanes(&v);
-                for k in 0..4 {
-                    o[k] = if *self == Builtin::Corkscrew {
-                        corkscrew_beltrami(sv[k], cv[k])
-                    } else {
-                        torus_beltrami(sv[k], cv[k])
-                    };
+                if *self == Builtin::Table {
+                    let u: [f64; 4] = std::array::from_fn(|k| p[k][0]);
+                    let z = table_heights(&u, &v);
+                    for k in 0..4 {
+                        let [_, zu, zv, zuu, zuv, zvv] = z[k];
+                        o[k] = graph_beltrami(zu, zv, zuu, zuv, zvv);
+                    }
+                } else {
+                    let (sv, cv) = sincos_lanes(&v);
+                    for k in 0..4 {
+                        o[k] = if *self == Builtin::Corkscrew {
+                            corkscrew_beltrami(sv[k], cv[k])
+                        } else {
+                            torus_beltrami(sv[k], cv[k])
+                        };
+                    }
                 }
                 if let Some(k) = (0..4).find(|&k| !o[k].iter().all(|x| x.is_finite())) {
                     return Err(MetricError::NotFinite {
@@ -308,22 +327,44 @@ impl Surface for Builtin {
 /// derivatives [z, z_u, z_v, z_uu, z_uv, z_vv].
 #[inline]
 fn table_height(u: f64, v: f64) -> [f64; 6] {
-    let (du, dv) = (u - 0.5, v - 0.5);
-    let s = 80.0 * (1.0 / 16.0 - du * du - dv * dv);
-    // tanh s and sech² s from one exponential e = e^{−2|s|}, accurate
-    // where tanh saturates (1 − tanh² would cancel there):
-    // tanh |s| = (1 − e)/(1 + e), sech² s = 4e/(1 + e)². Near the rim
-    // (2|s| ≤ 1) 1 − e would cancel, so there m = e − 1 comes from
-    // expm1; elsewhere exp is exact enough and costs a third as much.
-    let a2 = 2.0 * s.abs();
-    let (t, t1) = if a2 > 1.0 {
-        let e = (-a2).exp();
-        ((1.0 - e) / (1.0 + e), 4.0 * e / ((1.0 + e) * (1.0 + e)))
-    } else {
-        let m = (-a2).exp_m1();
-        (-m / (2.0 + m), 4.0 * (1.0 + m) / ((2.0 + m) * (2.0 + m)))
-    };
-    let t = t.copysign(s);
+    table_heights(&[u], &[v])[0]
+}
+
+/// [`table_height`] at N points, the exponentials four at a time from
+/// `trig::exp_lanes` (the bits of `libm::exp`), the divisions side by side.
+///
+/// tanh s and sech² s come from one exponential e = e^{−2|s|}, accurate
+/// where tanh saturates (1 − tanh² would cancel there):
+/// tanh |s| = (1 − e)/(1 + e), sech² s = 4e/(1 + e)². Near the rim
+/// (2|s| ≤ 1) 1 − e would cancel, so there m = e − 1 comes from
+/// `libm::expm1`: tanh |s| = −m/(2 + m), sech² s = 4(1 + m)/(2 + m)².
+/// Both are num/den and 4q/den², so the lanes share the arithmetic.
+#[inline]
+fn table_heights<const N: usize>(u: &[f64; N], v: &[f64; N]) -> [[f64; 6]; N] {
+    let (du, dv): ([f64; N], [f64; N]) = (u.map(|u| u - 0.5), v.map(|v| v - 0.5));
+    let s: [f64; N] = std::array::from_fn(|k| 80.0 * (1.0 / 16.0 - du[k] * du[k] - dv[k] * dv[k]));
+    let a2 = s.map(|s| 2.0 * s.abs());
+    let e = exp_lanes(&a2.map(|a| -a));
+    let (mut num, mut q, mut den) = (e.map(|e| 1.0 - e), e, e.map(|e| 1.0 + e));
+    for k in 0..N {
+        // not `!(a2 > 1)`: a NaN lane stays NaN either way
+        if a2[k] <= 1.0 {
+            let m = libm::expm1(-a2[k]);
+            (num[k], q[k], den[k]) = (-m, 1.0 + m, 2.0 + m);
+        }
+    }
+    std::array::from_fn(|k| {
+        let t = (num[k] / den[k]).copysign(s[k]);
+        let t1 = 4.0 * q[k] / (den[k] * den[k]);
+        table_derivatives(t, t1, du[k], dv[k])
+    })
+}
+
+/// [z, z_u, z_v, z_uu, z_uv, z_vv] of the table from t = tanh s and
+/// t1 = sech² s (so tanh' = t1, tanh'' = −2 t t1) by the chain rule through
+/// s = 80 (1/16 − du² − dv²), s_u = −160 du, s_v = −160 dv, s_uu = s_vv = −160.
+#[inline(always)]
+fn table_derivatives(t: f64, t1: f64, du: f64, dv: f64) -> [f64; 6] {
     let t2 = -2.0 * t * t1;
     let (su, sv, sss) = (-160.0 * du, -160.0 * dv, -160.0);
     [
@@ -484,8 +525,8 @@ mod tests {
     }
 
     /// Batched positions are the point-by-point ones to the bit, both are
-    /// `eval`'s formula (with the platform's sines) to an ulp or two, and
-    /// the trigonometric surfaces' jets hold the same x.
+    /// `eval`'s formula (with the platform's sines and tanh) to an ulp or
+    /// two, and the jets hold the same x.
     #[test]
     fn positions_are_position_to_the_bit() {
         for b in Builtin::ALL {
@@ -504,8 +545,9 @@ mod tests {
                 for c in 0..3 {
                     assert!((x[c] - e[c]).abs() <= 4.0 * f64::EPSILON * e[c].abs().max(1.0));
                 }
-                // the graphs' jets take their heights from their own closed forms
-                if !b.is_explicit() {
+                // the jets hold the same x (the monkey saddle's height is
+                // summed in another order there)
+                if b != Builtin::MonkeySaddle {
                     assert_eq!(b.jet(p[0], p[1]).x.map(f64::to_bits), x.map(f64::to_bits));
                 }
             }
@@ -524,6 +566,60 @@ mod tests {
         assert!((j.xu[2] - 1.0).abs() < 1e-15);
         // x_vv = (-cos v cos u, -cos v sin u, -sin v)
         assert!((j.xvv[2] + v.sin()).abs() < 1e-15);
+    }
+
+    /// The table's heights at four points at a time are the scalar
+    /// formula for tanh and sech² with libm's `exp` and `expm1` to the bit, over the domain
+    /// and densely across the rim (2|s| ≤ 1, where expm1 takes over), the
+    /// lanes mixing both sides of it.
+    #[test]
+    fn table_heights_are_the_scalar_formula_to_the_bit() {
+        let scalar = |u: f64, v: f64| -> [f64; 6] {
+            let (du, dv) = (u - 0.5, v - 0.5);
+            let s = 80.0 * (1.0 / 16.0 - du * du - dv * dv);
+            let a2 = 2.0 * s.abs();
+            let (t, t1) = if a2 > 1.0 {
+                let e = libm::exp(-a2);
+                ((1.0 - e) / (1.0 + e), 4.0 * e / ((1.0 + e) * (1.0 + e)))
+            } else {
+                let m = libm::expm1(-a2);
+                (-m / (2.0 + m), 4.0 * (1.0 + m) / ((2.0 + m) * (2.0 + m)))
+            };
+            table_derivatives(t.copysign(s), t1, du, dv)
+        };
+        let mut points: Vec<[f64; 2]> = Builtin::Table
+            .domain()
+            .grid(200)
+            .map(|(u, v)| [u, v])
+            .collect();
+        // radii across the rim r = ¼ (s = 0), where 2|s| ≤ 1 for |r − ¼| ≲ 1/80
+        for i in 0..4001 {
+            let r = 0.25 + (i as f64 - 2000.0) * 1e-5;
+            let phi = i as f64 * 0.7;
+            points.push([0.5 + r * phi.cos(), 0.5 + r * phi.sin()]);
+        }
+        let rim = points
+            .iter()
+            .filter(|p| {
+                let s = 80.0 * (1.0 / 16.0 - (p[0] - 0.5).powi(2) - (p[1] - 0.5).powi(2));
+                2.0 * s.abs() <= 1.0
+            })
+            .count();
+        assert!(rim > 1000, "the sweep crosses the rim ({rim} points)");
+        for p in points.chunks_exact(4) {
+            let u: [f64; 4] = std::array::from_fn(|k| p[k][0]);
+            let v: [f64; 4] = std::array::from_fn(|k| p[k][1]);
+            let got = table_heights(&u, &v);
+            for k in 0..4 {
+                assert_eq!(
+                    got[k].map(f64::to_bits),
+                    scalar(u[k], v[k]).map(f64::to_bits),
+                    "table at ({}, {})",
+                    u[k],
+                    v[k]
+                );
+            }
+        }
     }
 
     #[test]
