@@ -339,15 +339,17 @@ fn table_height(u: f64, v: f64) -> [f64; 6] {
 /// (2|s| ≤ 1) 1 − e would cancel, so there m = e − 1 comes from
 /// `libm::expm1`: tanh |s| = −m/(2 + m), sech² s = 4(1 + m)/(2 + m)².
 /// Both are num/den and 4q/den², so the lanes share the arithmetic.
-#[inline]
+/// Inlined always, so that a caller that wants the height alone (the
+/// positions) leaves the derivatives and their division out.
+#[inline(always)]
 fn table_heights<const N: usize>(u: &[f64; N], v: &[f64; N]) -> [[f64; 6]; N] {
     let (du, dv): ([f64; N], [f64; N]) = (u.map(|u| u - 0.5), v.map(|v| v - 0.5));
     let s: [f64; N] = std::array::from_fn(|k| 80.0 * (1.0 / 16.0 - du[k] * du[k] - dv[k] * dv[k]));
     let a2 = s.map(|s| 2.0 * s.abs());
     let e = exp_lanes(&a2.map(|a| -a));
     let (mut num, mut q, mut den) = (e.map(|e| 1.0 - e), e, e.map(|e| 1.0 + e));
+    // the rim, 2|s| ≤ 1 (a NaN lane stays on exp's side, and NaN)
     for k in 0..N {
-        // not `!(a2 > 1)`: a NaN lane stays NaN either way
         if a2[k] <= 1.0 {
             let m = libm::expm1(-a2[k]);
             (num[k], q[k], den[k]) = (-m, 1.0 + m, 2.0 + m);
