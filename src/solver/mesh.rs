@@ -9,8 +9,6 @@
 //! shared edge in the same direction are an inconsistently oriented mesh and
 //! are rejected.
 
-use std::collections::HashMap;
-
 use super::surface::{Domain, DomainEdges};
 
 /// One cell: a linear triangle or a bilinear quadrilateral, nodes counter-clockwise.
@@ -348,69 +346,116 @@ pub struct Topology {
 }
 
 impl Topology {
-    /// Builds the adjacency; fails on non-manifold or inconsistently oriented edges.
+    /// Builds the adjacency; fails on non-manifold or inconsistently oriented
+    /// edges, naming the first offending edge in the order of the cells and
+    /// of each cell's edges.
+    ///
+    /// The half-edges (one per cell side) are bucketed by their smaller node
+    /// (a counting sort, in the order of the cells), and each bucket (a few
+    /// entries) is grouped by the larger node: the edges come out sorted
+    /// with no hash map and no global sort (at 10⁶ quads: 4 × 10⁶
+    /// half-edges, a hash map of 2 × 10⁶ edges took about a second).
     pub fn build(mesh: &Mesh) -> Result<Topology, MeshError> {
         let n = mesh.uv.len();
-        // undirected edge -> (cell using it a->b, cell using it b->a, count)
-        let mut map: HashMap<(usize, usize), EdgeUse> =
-            HashMap::with_capacity(mesh.cells.len() * 2 + 8);
-        for (ci, c) in mesh.cells.iter().enumerate() {
+        // bucket a's half-edges {a, b} (a < b): the larger node, and the cell
+        // with one bit for the direction (a -> b in the cell's order)
+        let mut bucket_start = vec![0usize; n + 1];
+        for c in &mesh.cells {
             for (a, b) in c.edges() {
-                let key = (a.min(b), a.max(b));
-                let e = map.entry(key).or_default();
-                e.count += 1;
-                if e.count > 2 {
-                    return Err(MeshError::NonManifoldEdge {
-                        a: key.0,
-                        b: key.1,
-                        count: e.count,
-                    });
-                }
-                let slot = if a < b {
-                    &mut e.forward
-                } else {
-                    &mut e.backward
-                };
-                if let Some(first) = *slot {
-                    return Err(MeshError::InconsistentOrientation {
-                        a,
-                        b,
-                        first,
-                        second: ci,
-                    });
-                }
-                *slot = Some(ci);
+                bucket_start[a.min(b) + 1] += 1;
             }
         }
-        let mut edges: Vec<[usize; 2]> = map.keys().map(|&(a, b)| [a, b]).collect();
-        edges.sort_unstable();
-        let mut boundary_edges: Vec<[usize; 2]> = map
-            .iter()
-            .filter(|(_, e)| e.count == 1)
-            .map(|(&(a, b), _)| [a, b])
-            .collect();
-        boundary_edges.sort_unstable();
-
-        let mut degree = vec![0usize; n + 1];
-        for &[a, b] in &edges {
-            degree[a] += 1;
-            degree[b] += 1;
-        }
-        let mut neighbour_start = vec![0usize; n + 1];
         for i in 0..n {
-            neighbour_start[i + 1] = neighbour_start[i] + degree[i];
+            bucket_start[i + 1] += bucket_start[i];
+        }
+        let mut fill = bucket_start.clone();
+        let mut half = vec![HalfEdge::default(); bucket_start[n]];
+        for (ci, c) in mesh.cells.iter().enumerate() {
+            for (a, b) in c.edges() {
+                let low = a.min(b);
+                half[fill[low]] = HalfEdge {
+                    other: a.max(b),
+                    cell_forward: ci << 1 | usize::from(a < b),
+                };
+                fill[low] += 1;
+            }
+        }
+        drop(fill);
+        let mut edges = Vec::with_capacity(half.len() / 2 + 1);
+        let mut boundary_edges = Vec::new();
+        // the offending half-edge met first in the cells' order
+        let mut first_error: Option<((usize, usize), MeshError)> = None;
+        for a in 0..n {
+            let bucket = &mut half[bucket_start[a]..bucket_start[a + 1]];
+            // stable: within an edge, the half-edges stay in the cells' order
+            bucket.sort_by_key(|h| h.other);
+            for group in bucket.chunk_by(|x, y| x.other == y.other) {
+                let b = group[0].other;
+                let error = match group {
+                    [first, second, ..] if first.forward() == second.forward() => {
+                        let (from, to) = if second.forward() { (a, b) } else { (b, a) };
+                        Some((
+                            second.cell(),
+                            (from, to),
+                            MeshError::InconsistentOrientation {
+                                a: from,
+                                b: to,
+                                first: first.cell(),
+                                second: second.cell(),
+                            },
+                        ))
+                    }
+                    [_, _, third, ..] => {
+                        let (from, to) = if third.forward() { (a, b) } else { (b, a) };
+                        Some((
+                            third.cell(),
+                            (from, to),
+                            MeshError::NonManifoldEdge { a, b, count: 3 },
+                        ))
+                    }
+                    _ => None,
+                };
+                if let Some((cell, side, e)) = error {
+                    let k = mesh.cells[cell]
+                        .edges()
+                        .position(|s| s == side)
+                        .expect("a half-edge is one of its cell's sides");
+                    if first_error.as_ref().is_none_or(|(at, _)| (cell, k) < *at) {
+                        first_error = Some(((cell, k), e));
+                    }
+                }
+                edges.push([a, b]);
+                if group.len() == 1 {
+                    boundary_edges.push([a, b]);
+                }
+            }
+        }
+        if let Some((_, e)) = first_error {
+            return Err(e);
+        }
+        drop(half);
+
+        let mut neighbour_start = vec![0usize; n + 1];
+        for &[a, b] in &edges {
+            neighbour_start[a + 1] += 1;
+            neighbour_start[b + 1] += 1;
+        }
+        for i in 0..n {
+            neighbour_start[i + 1] += neighbour_start[i];
         }
         let mut fill = neighbour_start.clone();
         let mut neighbours = vec![0usize; neighbour_start[n]];
+        // edges are sorted, so each node receives its smaller neighbours (as
+        // the b of an earlier edge) in order before its larger ones
         for &[a, b] in &edges {
             neighbours[fill[a]] = b;
             fill[a] += 1;
             neighbours[fill[b]] = a;
             fill[b] += 1;
         }
-        for i in 0..n {
-            neighbours[neighbour_start[i]..neighbour_start[i + 1]].sort_unstable();
-        }
+        debug_assert!(
+            (0..n).all(|i| neighbours[neighbour_start[i]..neighbour_start[i + 1]].is_sorted())
+        );
         let mut on_boundary = vec![false; n];
         for &[a, b] in &boundary_edges {
             on_boundary[a] = true;
@@ -461,11 +506,25 @@ impl Topology {
     }
 }
 
-#[derive(Default)]
-struct EdgeUse {
-    forward: Option<usize>,
-    backward: Option<usize>,
-    count: usize,
+/// One cell side in [`Topology::build`]'s buckets, which are keyed by the
+/// side's smaller node.
+#[derive(Clone, Copy, Default)]
+struct HalfEdge {
+    /// The larger node.
+    other: usize,
+    /// The cell's index shifted left by one, and 1 if the cell goes from the
+    /// smaller node to the larger.
+    cell_forward: usize,
+}
+
+impl HalfEdge {
+    fn cell(self) -> usize {
+        self.cell_forward >> 1
+    }
+
+    fn forward(self) -> bool {
+        self.cell_forward & 1 == 1
+    }
 }
 
 #[cfg(test)]
@@ -497,6 +556,130 @@ mod tests {
             }
         }
         Mesh::new(uv, cells)
+    }
+
+    /// The edge map [`Topology::build`] replaced: every cell side into a
+    /// hash map in the cells' order, failing at the first side that makes
+    /// an edge non-manifold or inconsistently oriented.
+    fn topology_by_map(mesh: &Mesh) -> Result<Topology, MeshError> {
+        use std::collections::HashMap;
+        let n = mesh.uv.len();
+        // edge -> (cell going low -> high, cell going high -> low, uses)
+        type Uses = (Option<usize>, Option<usize>, usize);
+        let mut map: HashMap<(usize, usize), Uses> = HashMap::new();
+        for (ci, c) in mesh.cells.iter().enumerate() {
+            for (a, b) in c.edges() {
+                let key = (a.min(b), a.max(b));
+                let e = map.entry(key).or_default();
+                e.2 += 1;
+                if e.2 > 2 {
+                    return Err(MeshError::NonManifoldEdge {
+                        a: key.0,
+                        b: key.1,
+                        count: e.2,
+                    });
+                }
+                let slot = if a < b { &mut e.0 } else { &mut e.1 };
+                if let Some(first) = *slot {
+                    return Err(MeshError::InconsistentOrientation {
+                        a,
+                        b,
+                        first,
+                        second: ci,
+                    });
+                }
+                *slot = Some(ci);
+            }
+        }
+        let mut edges: Vec<[usize; 2]> = map.keys().map(|&(a, b)| [a, b]).collect();
+        edges.sort_unstable();
+        let mut boundary_edges: Vec<[usize; 2]> = map
+            .iter()
+            .filter(|(_, e)| e.2 == 1)
+            .map(|(&(a, b), _)| [a, b])
+            .collect();
+        boundary_edges.sort_unstable();
+        let mut lists = vec![Vec::new(); n];
+        for &[a, b] in &edges {
+            lists[a].push(b);
+            lists[b].push(a);
+        }
+        let mut neighbour_start = vec![0];
+        let mut neighbours = vec![];
+        for l in &mut lists {
+            l.sort_unstable();
+            neighbours.extend_from_slice(l);
+            neighbour_start.push(neighbours.len());
+        }
+        let mut on_boundary = vec![false; n];
+        for &[a, b] in &boundary_edges {
+            on_boundary[a] = true;
+            on_boundary[b] = true;
+        }
+        let mut unused = vec![true; n];
+        for c in &mesh.cells {
+            for &a in c.nodes() {
+                unused[a] = false;
+            }
+        }
+        Ok(Topology {
+            edges,
+            boundary_edges,
+            neighbour_start,
+            neighbours,
+            on_boundary,
+            unused,
+        })
+    }
+
+    proptest::proptest! {
+        /// The bucketed build is the edge map's, adjacency and errors alike,
+        /// on grids of quads and split quads with cells reversed, repeated
+        /// and removed at random (so most cases are rejected somewhere).
+        #[test]
+        fn bucketed_topology_is_the_edge_map(
+            nu in 2usize..7,
+            nv in 2usize..7,
+            split in proptest::collection::vec(0u8..3, 36),
+            edits in proptest::collection::vec((0u8..4, 0usize..72), 0..4),
+        ) {
+            let id = |i: usize, j: usize| j * nu + i;
+            let mut cells = vec![];
+            for j in 0..nv - 1 {
+                for i in 0..nu - 1 {
+                    let [a, b, c, d] = [id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1)];
+                    match split[j * 6 + i] {
+                        0 => cells.push(Cell::Quad([a, b, c, d])),
+                        1 => cells.extend([Cell::Tri([a, b, c]), Cell::Tri([a, c, d])]),
+                        _ => cells.extend([Cell::Tri([a, b, d]), Cell::Tri([b, c, d])]),
+                    }
+                }
+            }
+            for (kind, at) in edits {
+                let k = at % cells.len();
+                match kind {
+                    0 => cells[k] = cells[k].reversed(),
+                    1 => cells.insert((at / 2) % cells.len(), cells[k]),
+                    2 if cells.len() > 1 => {
+                        cells.remove(k);
+                    }
+                    _ => cells.push(cells[k].reversed()),
+                }
+            }
+            let uv = (0..nu * nv).map(|k| [(k % nu) as f64, (k / nu) as f64]).collect();
+            let mesh = Mesh::new(uv, cells);
+            match (Topology::build(&mesh), topology_by_map(&mesh)) {
+                (Ok(t), Ok(r)) => {
+                    proptest::prop_assert_eq!(t.edges, r.edges);
+                    proptest::prop_assert_eq!(t.boundary_edges, r.boundary_edges);
+                    proptest::prop_assert_eq!(t.neighbour_start, r.neighbour_start);
+                    proptest::prop_assert_eq!(t.neighbours, r.neighbours);
+                    proptest::prop_assert_eq!(t.on_boundary, r.on_boundary);
+                    proptest::prop_assert_eq!(t.unused, r.unused);
+                }
+                (t, r) => proptest::prop_assert_eq!(t.err(), r.err()),
+            }
+        }
     }
 
     #[test]
