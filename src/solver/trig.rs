@@ -308,13 +308,18 @@ pub fn exp_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
     let mut out = [0.0; N];
     let mut other = false;
     for k in 0..N {
-        let xk = x[k];
+        // a lane outside the range (or NaN) is computed at 0 and replaced
+        // below, so the conversion to an integer sees the range only
+        let inside = exp_in_lane_range(x[k].abs());
+        other |= !inside;
+        let xk = select(mask(inside), x[k], 0.0);
         let a = xk.abs();
-        other |= !exp_in_lane_range(a);
         let half = f64::from_bits(0.5f64.to_bits() | (xk.to_bits() & (1 << 63)));
         let one = f64::from_bits(1.0f64.to_bits() | (xk.to_bits() & (1 << 63)));
-        // in the lanes' range |x/ln 2 ± ½| < 1023: the cast truncates as C's
-        let truncated = ((INVLN2 * xk + half) as i32) as f64;
+        // SAFETY: |x| < 708.39, so |x/ln 2 ± ½| < 1023, an i32; the
+        // conversion truncates as C's, and without the saturating cast's
+        // clamps it pairs lanes (cvttpd2dq)
+        let truncated = f64::from(unsafe { (INVLN2 * xk + half).to_int_unchecked::<i32>() });
         let n = select(
             mask(a >= EXP_ONE_AND_HALF_LN2),
             truncated,
