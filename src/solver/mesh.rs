@@ -456,17 +456,7 @@ impl Topology {
         debug_assert!(
             (0..n).all(|i| neighbours[neighbour_start[i]..neighbour_start[i + 1]].is_sorted())
         );
-        let mut on_boundary = vec![false; n];
-        for &[a, b] in &boundary_edges {
-            on_boundary[a] = true;
-            on_boundary[b] = true;
-        }
-        let mut unused = vec![true; n];
-        for c in &mesh.cells {
-            for &a in c.nodes() {
-                unused[a] = false;
-            }
-        }
+        let (on_boundary, unused) = node_flags(mesh, &boundary_edges);
         Ok(Topology {
             edges,
             boundary_edges,
@@ -504,6 +494,23 @@ impl Topology {
             })
             .collect()
     }
+}
+
+/// [`Topology::on_boundary`] and [`Topology::unused`] of every node.
+fn node_flags(mesh: &Mesh, boundary_edges: &[[usize; 2]]) -> (Vec<bool>, Vec<bool>) {
+    let n = mesh.uv.len();
+    let mut on_boundary = vec![false; n];
+    for &[a, b] in boundary_edges {
+        on_boundary[a] = true;
+        on_boundary[b] = true;
+    }
+    let mut unused = vec![true; n];
+    for c in &mesh.cells {
+        for &a in c.nodes() {
+            unused[a] = false;
+        }
+    }
+    (on_boundary, unused)
 }
 
 /// One cell side in [`Topology::build`]'s buckets, which are keyed by the
@@ -558,10 +565,13 @@ mod tests {
         Mesh::new(uv, cells)
     }
 
+    /// Edges, boundary edges, neighbour starts and neighbours.
+    type Adjacency = (Vec<[usize; 2]>, Vec<[usize; 2]>, Vec<usize>, Vec<usize>);
+
     /// The edge map [`Topology::build`] replaced: every cell side into a
     /// hash map in the cells' order, failing at the first side that makes
     /// an edge non-manifold or inconsistently oriented.
-    fn topology_by_map(mesh: &Mesh) -> Result<Topology, MeshError> {
+    fn topology_by_map(mesh: &Mesh) -> Result<Adjacency, MeshError> {
         use std::collections::HashMap;
         let n = mesh.uv.len();
         // edge -> (cell going low -> high, cell going high -> low, uses)
@@ -611,25 +621,7 @@ mod tests {
             neighbours.extend_from_slice(l);
             neighbour_start.push(neighbours.len());
         }
-        let mut on_boundary = vec![false; n];
-        for &[a, b] in &boundary_edges {
-            on_boundary[a] = true;
-            on_boundary[b] = true;
-        }
-        let mut unused = vec![true; n];
-        for c in &mesh.cells {
-            for &a in c.nodes() {
-                unused[a] = false;
-            }
-        }
-        Ok(Topology {
-            edges,
-            boundary_edges,
-            neighbour_start,
-            neighbours,
-            on_boundary,
-            unused,
-        })
+        Ok((edges, boundary_edges, neighbour_start, neighbours))
     }
 
     proptest::proptest! {
@@ -670,12 +662,13 @@ mod tests {
             let mesh = Mesh::new(uv, cells);
             match (Topology::build(&mesh), topology_by_map(&mesh)) {
                 (Ok(t), Ok(r)) => {
-                    proptest::prop_assert_eq!(t.edges, r.edges);
-                    proptest::prop_assert_eq!(t.boundary_edges, r.boundary_edges);
-                    proptest::prop_assert_eq!(t.neighbour_start, r.neighbour_start);
-                    proptest::prop_assert_eq!(t.neighbours, r.neighbours);
-                    proptest::prop_assert_eq!(t.on_boundary, r.on_boundary);
-                    proptest::prop_assert_eq!(t.unused, r.unused);
+                    let (on_boundary, unused) = node_flags(&mesh, &r.1);
+                    proptest::prop_assert_eq!(t.edges, r.0);
+                    proptest::prop_assert_eq!(t.boundary_edges, r.1);
+                    proptest::prop_assert_eq!(t.neighbour_start, r.2);
+                    proptest::prop_assert_eq!(t.neighbours, r.3);
+                    proptest::prop_assert_eq!(t.on_boundary, on_boundary);
+                    proptest::prop_assert_eq!(t.unused, unused);
                 }
                 (t, r) => proptest::prop_assert_eq!(t.err(), r.err()),
             }
