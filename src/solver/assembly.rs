@@ -436,6 +436,21 @@ fn add(a: &AtomicU64, x: f64) {
     a.store((f64::from_bits(a.load(Relaxed)) + x).to_bits(), Relaxed);
 }
 
+/// The bit of a slot that marks the cell writing it first (see
+/// [`Assembly::assemble`]).
+const FIRST: u32 = 1 << 31;
+
+/// [`add`] to zero when `first` (0 + x, not x: a −0 contribution stays +0,
+/// as when the entry was zeroed before), else [`add`].
+#[inline]
+fn put(a: &AtomicU64, x: f64, first: bool) {
+    if first {
+        a.store((0.0 + x).to_bits(), Relaxed);
+    } else {
+        add(a, x);
+    }
+}
+
 impl Assembly {
     /// Builds the pattern, the slot table and the colouring for a mesh.
     pub fn new(mesh: &Mesh, quadrature: Quadrature) -> Self {
@@ -478,8 +493,8 @@ impl Assembly {
             row_start.push(row_start.last().unwrap() + r.len());
         }
         assert!(
-            row_start[n] < u32::MAX as usize && n < u32::MAX as usize,
-            "matrix too large for 32-bit slots"
+            row_start[n] < FIRST as usize && n < u32::MAX as usize,
+            "matrix too large for 31-bit slots"
         );
         let mut col = Vec::with_capacity(row_start[n]);
         for r in rows {
@@ -503,6 +518,21 @@ impl Assembly {
                 }
             });
         let colours = colour_cells(&mesh.cells, n);
+        // each entry's first writer in the order assemble visits the cells:
+        // the colours in turn, and in a colour (whose blocks share no node,
+        // so no entry) each block's cells in order
+        let mut written = vec![false; col.len()];
+        for &(start, end) in colours.iter().flatten() {
+            for ci in start as usize..end as usize {
+                let k = mesh.cells[ci].nodes().len();
+                for s in &mut slots[ci * SLOT_STRIDE..ci * SLOT_STRIDE + k * k] {
+                    if !std::mem::replace(&mut written[*s as usize], true) {
+                        *s |= FIRST;
+                    }
+                }
+            }
+        }
+        drop(written);
         let zeros = |len: usize| (0..len).map(|_| AtomicU64::new(0)).collect::<Vec<_>>();
         Assembly {
             values: zeros(col.len()),
@@ -524,6 +554,12 @@ impl Assembly {
     }
 
     /// Refills K and f for the current positions `uv` and reference vertices.
+    ///
+    /// No pass zeroes them first: the first cell to write an entry stores
+    /// its contribution (its slot carries [`FIRST`]) and the later ones add,
+    /// the same sums in the same order as adding to zero. The entries of f
+    /// at a node have the same first cell as the node's diagonal entry of K,
+    /// whose flag they use. (At 10⁶ nodes K's values are 72 MB a pass.)
     pub fn assemble(
         &mut self,
         cells: &[Cell],
@@ -532,9 +568,10 @@ impl Assembly {
         surface: &dyn Surface,
         params: &ElementParams,
     ) -> Result<(), AssemblyError> {
-        self.values.par_iter().for_each(|a| a.store(0, Relaxed));
-        for r in &self.rhs {
-            r.par_iter().for_each(|a| a.store(0, Relaxed));
+        if !params.driving {
+            for r in &self.rhs {
+                r.par_iter().for_each(|a| a.store(0, Relaxed));
+            }
         }
         let this = &*self;
         let assemble_cell = |ci: usize| -> Result<(), AssemblyError> {
@@ -561,11 +598,17 @@ impl Assembly {
             let s = &this.slots[ci * SLOT_STRIDE..];
             for a in 0..k {
                 for b in 0..k {
-                    add(&this.values[s[a * k + b] as usize], e.k[a][b]);
+                    let slot = s[a * k + b];
+                    put(
+                        &this.values[(slot & !FIRST) as usize],
+                        e.k[a][b],
+                        slot & FIRST != 0,
+                    );
                 }
                 if params.driving {
-                    add(&this.rhs[0][nodes[a]], e.f[0][a]);
-                    add(&this.rhs[1][nodes[a]], e.f[1][a]);
+                    let first = s[a * k + a] & FIRST != 0;
+                    put(&this.rhs[0][nodes[a]], e.f[0][a], first);
+                    put(&this.rhs[1][nodes[a]], e.f[1][a], first);
                 }
             }
             Ok(())
@@ -917,6 +960,68 @@ mod tests {
             (total_g - (2f64.cos() - 1.0) / 2.0).abs() < 1e-9,
             "{total_g}"
         );
+    }
+
+    /// A refill (no pass zeroes K or f: each entry's first cell stores) is
+    /// a fresh assembly to the bit, on quads and on triangles, with an
+    /// unused node, with and without the driving term; and in an
+    /// assembly over the refilled values, the first cells do store.
+    #[test]
+    fn refills_are_fresh_assemblies_to_the_bit() {
+        let d = Builtin::Table.domain();
+        for tri in [false, true] {
+            let mut mesh = grid(12, 9, d, tri);
+            // a node no cell uses: its diagonal entry is never written
+            mesh.uv.push([0.5, 0.5]);
+            let moved: Vec<[f64; 2]> = mesh
+                .uv
+                .iter()
+                .enumerate()
+                .map(|(k, p)| {
+                    let inside = p[0] > 0.0 && p[0] < 1.0 && p[1] > 0.0 && p[1] < 1.0;
+                    let w = if inside { 0.01 } else { 0.0 };
+                    [
+                        p[0] + w * ((k % 5) as f64 - 2.0) / 2.0,
+                        p[1] + w * ((k % 3) as f64 - 1.0),
+                    ]
+                })
+                .collect();
+            for driving in [true, false] {
+                let p = ElementParams {
+                    driving,
+                    ..params(TargetMetric::Coarse)
+                };
+                let bits = |asm: &Assembly| {
+                    let k: Vec<u64> = (0..asm.nnz()).map(|s| asm.value(s).to_bits()).collect();
+                    let f: Vec<[u64; 2]> = (0..mesh.uv.len())
+                        .map(|i| [asm.driving(0, i).to_bits(), asm.driving(1, i).to_bits()])
+                        .collect();
+                    (k, f)
+                };
+                let mut fresh = Assembly::new(&mesh, Quadrature::Gauss2);
+                fresh
+                    .assemble(&mesh.cells, &moved, &mesh.uv, &Builtin::Table, &p)
+                    .unwrap();
+                let mut refilled = Assembly::new(&mesh, Quadrature::Gauss2);
+                let driven = ElementParams { driving: true, ..p };
+                for (uv, q) in [(&mesh.uv, &driven), (&moved, &p)] {
+                    refilled
+                        .assemble(&mesh.cells, uv, &mesh.uv, &Builtin::Table, q)
+                        .unwrap();
+                }
+                assert_eq!(
+                    bits(&refilled),
+                    bits(&fresh),
+                    "tri {tri}, driving {driving}"
+                );
+                let (k, f) = bits(&fresh);
+                assert!(k.iter().any(|&v| f64::from_bits(v) != 0.0));
+                assert_eq!(
+                    driving,
+                    f.iter().flatten().any(|&v| f64::from_bits(v) != 0.0)
+                );
+            }
+        }
     }
 
     #[test]
