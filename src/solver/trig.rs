@@ -231,8 +231,24 @@ fn acos_in_lane_range(a: f64) -> bool {
 /// x ≥ ½: 2 asin √((1 − x)/2) with √ split into a 32-bit head and a
 /// correction. R is evaluated once a lane, on x² or on (1 ∓ x)/2 as the
 /// range wants. |x| < 2⁻⁵⁷ gives π/2; |x| ≥ 1 and NaN go to `libm::acos`.
+///
+/// When every lane is in the inner range (a quad's corners between 60° and
+/// 120°, as in nearly every cell of a quad mesh), only that range's formula
+/// is evaluated: the outer ranges' square root and divisions are skipped,
+/// and the bits are the ones the selects would have picked.
 #[inline]
 pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
+    if x.iter().fold(true, |all, xk| all & (xk.abs() < 0.5)) {
+        return std::array::from_fn(|k| {
+            let xk = x[k];
+            let r = acos_ratio(xk * xk);
+            select(
+                mask(xk.abs() < ACOS_TINY),
+                PIO2_HI + f64::from_bits(0x3870_0000_0000_0000),
+                acos_inner(xk, r),
+            )
+        });
+    }
     let mut out = [0.0; N];
     let mut other = false;
     for k in 0..N {
@@ -243,11 +259,9 @@ pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
         let negative = mask(xk.is_sign_negative());
         let z_outer = select(negative, (1.0 + xk) * 0.5, (1.0 - xk) * 0.5);
         let z = select(inner, xk * xk, z_outer);
-        let p = z * (PS0 + z * (PS1 + z * (PS2 + z * (PS3 + z * (PS4 + z * PS5)))));
-        let q = 1.0 + z * (QS1 + z * (QS2 + z * (QS3 + z * QS4)));
-        let r = p / q;
+        let r = acos_ratio(z);
         let s = z_outer.sqrt();
-        let from_inner = PIO2_HI - (xk - (PIO2_LO - xk * r));
+        let from_inner = acos_inner(xk, r);
         let from_negative = 2.0 * (PIO2_HI - (s + (r * s - PIO2_LO)));
         let df = f64::from_bits(s.to_bits() & 0xffff_ffff_0000_0000);
         let c = (z - df * df) / (s + df);
@@ -268,6 +282,20 @@ pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
         }
     }
     out
+}
+
+/// msun's rational approximation R(z) = p(z) / q(z) of `e_acos.c`.
+#[inline(always)]
+fn acos_ratio(z: f64) -> f64 {
+    let p = z * (PS0 + z * (PS1 + z * (PS2 + z * (PS3 + z * (PS4 + z * PS5)))));
+    let q = 1.0 + z * (QS1 + z * (QS2 + z * (QS3 + z * QS4)));
+    p / q
+}
+
+/// acos x for |x| < ½ from R(x²): π/2 − (x + x R(x²)) in two parts.
+#[inline(always)]
+fn acos_inner(x: f64, r: f64) -> f64 {
+    PIO2_HI - (x - (PIO2_LO - x * r))
 }
 
 /// msun's `e_exp.c`: ln 2 in two parts, 1/ln 2, and the coefficients of
@@ -464,6 +492,21 @@ mod tests {
             f64::INFINITY,
         ];
         sweep(check, 1.1, &edges, &[]);
+        // the same sweep with a second lane outside the inner range, so that
+        // inner lanes also go through the selects of the general path
+        let beside_outer = |x: f64| {
+            let (got, want) = (acos_lanes(&[x, 0.75])[0], libm::acos(x));
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "acos({x:e}) beside 0.75 = {got:e}, libm {want:e}"
+            );
+        };
+        sweep(beside_outer, 1.1, &edges, &[]);
+        let inner = [0.3, -0.2, 1e-20, -0.499_999_999_999_999_9];
+        let got = acos_lanes(&inner);
+        for k in 0..4 {
+            assert_eq!(got[k].to_bits(), libm::acos(inner[k]).to_bits());
+        }
         let mixed = [0.3, -0.7, 0.9, -1.0];
         let got = acos_lanes(&mixed);
         for k in 0..4 {
