@@ -181,6 +181,41 @@ fn creates_fold(
         .reduce(|| false, |a, b| a | b)
 }
 
+/// The largest `hypot` of a run of node displacements, computed only for
+/// the displacements that may be the largest: a displacement whose squared
+/// length d₀² + d₁² (in floating point, within 2ε of the exact square) is
+/// below `hypot²` by more than 16ε is shorter than `hypot` even after
+/// `hypot`'s own rounding (within an ulp), so the maximum is the one over
+/// every node, to the bit. Below 10⁻¹⁵⁰ the squares may lose their
+/// relative accuracy (subnormal), above 10¹⁵⁰ they may overflow, and there
+/// every displacement is measured.
+#[derive(Clone, Copy, Debug, Default)]
+struct LargestStep {
+    hypot: f64,
+    /// A squared length below this cannot be the largest (0: measure every one).
+    below: f64,
+}
+
+impl LargestStep {
+    #[inline]
+    fn with(self, d: [f64; 2]) -> Self {
+        if d[0] * d[0] + d[1] * d[1] < self.below {
+            return self;
+        }
+        let h = d[0].hypot(d[1]);
+        if h > self.hypot {
+            let below = if h > 1e-150 && h < 1e150 {
+                h * h * (1.0 - 16.0 * f64::EPSILON)
+            } else {
+                0.0
+            };
+            Self { hypot: h, below }
+        } else {
+            self
+        }
+    }
+}
+
 /// What one Picard iteration did.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Step {
@@ -464,11 +499,12 @@ impl<'a> Stepper<'a> {
             .steps
             .par_iter_mut()
             .zip(self.cur.par_iter().zip(&self.next))
-            .map(|(s, (a, b))| {
+            .fold(LargestStep::default, |largest, (s, (a, b))| {
                 let d = [b[0] - a[0], b[1] - a[1]];
                 *s = [[d[0] as f32, d[1] as f32], s[0]];
-                d[0].hypot(d[1])
+                largest.with(d)
             })
+            .map(|largest| largest.hypot)
             .reduce(|| 0.0, f64::max);
         self.taken += 1;
         std::mem::swap(&mut self.cur, &mut self.next);
@@ -632,6 +668,36 @@ mod tests {
             stop,
             max_iterations: n,
             ..Params::default()
+        }
+    }
+
+    proptest::proptest! {
+        /// The largest step measured with the squares' shortcut is the
+        /// largest `hypot` of all, to the bit: lengths spread over many
+        /// scales (subnormal to 10²⁰⁰), near-ties a few ulps apart, in
+        /// runs of any order.
+        #[test]
+        fn largest_step_is_the_largest_hypot(
+            steps in proptest::collection::vec(
+                (-1.0f64..1.0, -1.0f64..1.0, -320i32..200, 0u64..4),
+                0..64,
+            ),
+        ) {
+            let mut d: Vec<[f64; 2]> = vec![];
+            for &(a, b, e, ulps) in &steps {
+                // ulps > 0: the previous step a few ulps longer (a near-tie)
+                let next = match d.last() {
+                    Some(&[pa, pb]) if ulps > 0 => [f64::from_bits(pa.to_bits() + ulps), pb],
+                    _ => {
+                        let scale = 10f64.powi(e);
+                        [a * scale, b * scale]
+                    }
+                };
+                d.push(next);
+            }
+            let want = d.iter().map(|x| x[0].hypot(x[1])).fold(0.0, f64::max);
+            let got = d.iter().fold(LargestStep::default(), |l, &x| l.with(x)).hypot;
+            proptest::prop_assert_eq!(got.to_bits(), want.to_bits());
         }
     }
 
