@@ -171,6 +171,11 @@ fn creates_fold(
     if next.par_iter().any(|p| !d.contains(*p)) {
         return true;
     }
+    folds_cells(mesh, was, next, now)
+}
+
+/// [`creates_fold`] for nodes known to be inside the domain: the cells alone.
+fn folds_cells(mesh: &Mesh, was: &[CellState], next: &[[f64; 2]], now: &mut [CellState]) -> bool {
     now.par_iter_mut()
         .zip(mesh.cells.par_iter().zip(was))
         .with_min_len(1024)
@@ -453,22 +458,34 @@ impl<'a> Stepper<'a> {
         self.assemble()?;
         self.solve_linear()?;
         let (mesh, surface) = (self.mesh, self.surface);
-        if self
+        // one pass over the nodes for both checks (a node that is not finite
+        // is reported as such, not as outside the domain)
+        let domain = surface.domain();
+        let (not_finite, outside) = self
             .next
-            .iter()
-            .any(|p| !p[0].is_finite() || !p[1].is_finite())
-        {
+            .par_iter()
+            .with_min_len(4096)
+            .fold(
+                || (false, false),
+                |(nf, out), p| {
+                    let finite = p[0].is_finite() && p[1].is_finite();
+                    (nf | !finite, out | !domain.contains(*p))
+                },
+            )
+            .reduce(|| (false, false), |a, b| (a.0 | b.0, a.1 | b.1));
+        if not_finite {
             return Err(SolveError::NotFinite { iteration: it });
         }
         // fold safety: halve the step until no new fold appears
         let mut step = 1.0;
-        if creates_fold(
-            mesh,
-            &self.cell_states,
-            &self.next,
-            surface,
-            &mut self.candidate_states,
-        ) {
+        if outside
+            || folds_cells(
+                mesh,
+                &self.cell_states,
+                &self.next,
+                &mut self.candidate_states,
+            )
+        {
             let mut ok = false;
             self.trial.resize(self.next.len(), [0.0; 2]);
             for _ in 0..MAX_HALVINGS {
