@@ -150,8 +150,10 @@ pub struct IterationRecord {
     pub step: f64,
 }
 
-/// True when `next` folds or degenerates a cell that `was` says was neither
-/// ([`super::mesh::is_degenerate`]), or puts a node outside the domain.
+/// None when `next` folds or degenerates a cell that `was` says was neither
+/// ([`super::mesh::is_degenerate`]), or puts a node outside the domain;
+/// else the number of cells folded at `next` (a cell folded in `was` may
+/// stay folded).
 ///
 /// Degenerate, not only folded: at a large λ² a step may shrink a cell by
 /// orders of magnitude while its corner triangles stay positive, and the next
@@ -160,30 +162,43 @@ pub struct IterationRecord {
 /// Unless a node is outside the domain, `now` receives every cell's state at
 /// `next`: the flags of the next iteration when `next` is taken, and the
 /// folded cells its record counts, so the cells are not examined twice.
-fn creates_fold(
+fn fold_check(
     mesh: &Mesh,
     was: &[CellState],
     next: &[[f64; 2]],
     surface: &dyn Surface,
     now: &mut [CellState],
-) -> bool {
+) -> Option<usize> {
     let d = surface.domain();
     if next.par_iter().any(|p| !d.contains(*p)) {
-        return true;
+        return None;
     }
-    folds_cells(mesh, was, next, now)
+    fold_check_cells(mesh, was, next, now)
 }
 
-/// [`creates_fold`] for nodes known to be inside the domain: the cells alone.
-fn folds_cells(mesh: &Mesh, was: &[CellState], next: &[[f64; 2]], now: &mut [CellState]) -> bool {
-    now.par_iter_mut()
+/// [`fold_check`] for nodes known to be inside the domain: the cells alone.
+fn fold_check_cells(
+    mesh: &Mesh,
+    was: &[CellState],
+    next: &[[f64; 2]],
+    now: &mut [CellState],
+) -> Option<usize> {
+    let (anew, folded) = now
+        .par_iter_mut()
         .zip(mesh.cells.par_iter().zip(was))
         .with_min_len(1024)
-        .map(|(now, (c, was))| {
-            *now = cell_state(next, c);
-            now.degenerate && !was.degenerate
-        })
-        .reduce(|| false, |a, b| a | b)
+        .fold(
+            || (false, 0usize),
+            |(anew, folded), (now, (c, was))| {
+                *now = cell_state(next, c);
+                (
+                    anew | (now.degenerate && !was.degenerate),
+                    folded + usize::from(now.folded),
+                )
+            },
+        )
+        .reduce(|| (false, 0), |a, b| (a.0 | b.0, a.1 + b.1));
+    (!anew).then_some(folded)
 }
 
 /// The largest `hypot` of a run of node displacements, computed only for
@@ -264,7 +279,7 @@ pub struct Stepper<'a> {
     xyz: Vec<[f64; 3]>,
     /// The cells' states (folded, degenerate) at the current iterate.
     cell_states: Vec<CellState>,
-    /// The cells' states at a candidate iterate (see [`creates_fold`]).
+    /// The cells' states at a candidate iterate (see [`fold_check`]).
     candidate_states: Vec<CellState>,
     /// Wall-clock seconds by phase so far.
     pub phases: PhaseSeconds,
@@ -478,15 +493,17 @@ impl<'a> Stepper<'a> {
         }
         // fold safety: halve the step until no new fold appears
         let mut step = 1.0;
-        if outside
-            || folds_cells(
+        let mut folded = if outside {
+            None
+        } else {
+            fold_check_cells(
                 mesh,
                 &self.cell_states,
                 &self.next,
                 &mut self.candidate_states,
             )
-        {
-            let mut ok = false;
+        };
+        if folded.is_none() {
             self.trial.resize(self.next.len(), [0.0; 2]);
             for _ in 0..MAX_HALVINGS {
                 step *= 0.5;
@@ -496,22 +513,23 @@ impl<'a> Stepper<'a> {
                     .for_each(|(t, (c, n))| {
                         *t = [c[0] + step * (n[0] - c[0]), c[1] + step * (n[1] - c[1])];
                     });
-                if !creates_fold(
+                folded = fold_check(
                     mesh,
                     &self.cell_states,
                     &self.trial,
                     surface,
                     &mut self.candidate_states,
-                ) {
-                    ok = true;
+                );
+                if folded.is_some() {
                     break;
                 }
             }
-            if !ok {
+            if folded.is_none() {
                 return Ok(Step::FoldGuard);
             }
             std::mem::swap(&mut self.next, &mut self.trial);
         }
+        let nfolded = folded.expect("a step without a new fold");
         let displacement = self
             .steps
             .par_iter_mut()
@@ -529,7 +547,6 @@ impl<'a> Stepper<'a> {
         self.lap(|p| &mut p.fold_guard);
         quality::positions_into(surface, &self.cur, &mut self.xyz);
         let mean = quality::mean_deviation(&mesh.cells, &self.xyz);
-        let nfolded = self.cell_states.iter().filter(|s| s.folded).count();
         self.lap(|p| &mut p.quality);
         Ok(Step::Taken(IterationRecord {
             iteration: it,
