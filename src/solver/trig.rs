@@ -241,12 +241,7 @@ pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
     if x.iter().fold(true, |all, xk| all & (xk.abs() < 0.5)) {
         return std::array::from_fn(|k| {
             let xk = x[k];
-            let r = acos_ratio(xk * xk);
-            select(
-                mask(xk.abs() < ACOS_TINY),
-                PIO2_HI + f64::from_bits(0x3870_0000_0000_0000),
-                acos_inner(xk, r),
-            )
+            acos_tiny_or(xk, acos_inner(xk, acos_ratio(xk * xk)))
         });
     }
     let mut out = [0.0; N];
@@ -268,11 +263,7 @@ pub fn acos_lanes<const N: usize>(x: &[f64; N]) -> [f64; N] {
         let from_positive = 2.0 * (df + (r * s + c));
         let outer = select(negative, from_negative, from_positive);
         let value = select(inner, from_inner, outer);
-        out[k] = select(
-            mask(a < ACOS_TINY),
-            PIO2_HI + f64::from_bits(0x3870_0000_0000_0000),
-            value,
-        );
+        out[k] = acos_tiny_or(xk, value);
     }
     if other {
         for k in 0..N {
@@ -290,6 +281,16 @@ fn acos_ratio(z: f64) -> f64 {
     let p = z * (PS0 + z * (PS1 + z * (PS2 + z * (PS3 + z * (PS4 + z * PS5)))));
     let q = 1.0 + z * (QS1 + z * (QS2 + z * (QS3 + z * QS4)));
     p / q
+}
+
+/// π/2 (msun's rounding of it) for |x| < 2⁻⁵⁷, else `value`.
+#[inline(always)]
+fn acos_tiny_or(x: f64, value: f64) -> f64 {
+    select(
+        mask(x.abs() < ACOS_TINY),
+        PIO2_HI + f64::from_bits(0x3870_0000_0000_0000),
+        value,
+    )
 }
 
 /// acos x for |x| < ½ from R(x²): π/2 − (x + x R(x²)) in two parts.
