@@ -385,6 +385,8 @@ fn gather<const K: usize>(uv: &[[f64; 2]], nodes: &[usize]) -> [[f64; 2]; K] {
     std::array::from_fn(|k| uv[nodes[k]])
 }
 
+/// Nodes a task forms the rows of K's pattern for ([`Assembly::new`]).
+const PATTERN_BLOCK: usize = 4096;
 /// Stride of the per-cell slot table (room for a 4 × 4 element matrix).
 const SLOT_STRIDE: usize = 16;
 /// Colours at most; blocks that would need more are assembled one by one.
@@ -473,33 +475,46 @@ impl Assembly {
                 fill[a] += 1;
             }
         }
-        // rows: every node sharing a cell with i (including i itself)
-        let rows: Vec<Vec<usize>> = (0..n)
+        assert!(n < u32::MAX as usize, "matrix too large for 31-bit slots");
+        // rows: every node sharing a cell with i (including i itself), formed
+        // block by block of nodes into one buffer a block (a vector a node
+        // took 0.44 s at 10⁶ nodes, most of it in the allocator)
+        let blocks: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(PATTERN_BLOCK))
             .into_par_iter()
-            .map(|i| {
-                let mut r: Vec<usize> = node_cells[deg[i]..deg[i + 1]]
-                    .iter()
-                    .flat_map(|&c| mesh.cells[c].nodes().iter().copied())
-                    .collect();
-                r.push(i);
-                r.sort_unstable();
-                r.dedup();
-                r
+            .map(|b| {
+                let block = b * PATTERN_BLOCK..((b + 1) * PATTERN_BLOCK).min(n);
+                let (mut cols, mut lens) = (Vec::new(), Vec::with_capacity(block.len()));
+                let mut row = Vec::new();
+                for i in block {
+                    row.clear();
+                    row.extend(
+                        node_cells[deg[i]..deg[i + 1]]
+                            .iter()
+                            .flat_map(|&c| mesh.cells[c].nodes().iter().map(|&a| a as u32)),
+                    );
+                    row.push(i as u32);
+                    row.sort_unstable();
+                    row.dedup();
+                    lens.push(row.len() as u32);
+                    cols.extend_from_slice(&row);
+                }
+                (cols, lens)
             })
             .collect();
         let mut row_start = Vec::with_capacity(n + 1);
         row_start.push(0);
-        for r in &rows {
-            row_start.push(row_start.last().unwrap() + r.len());
+        for &len in blocks.iter().flat_map(|b| &b.1) {
+            row_start.push(row_start.last().unwrap() + len as usize);
         }
         assert!(
-            row_start[n] < FIRST as usize && n < u32::MAX as usize,
+            row_start[n] < FIRST as usize,
             "matrix too large for 31-bit slots"
         );
         let mut col = Vec::with_capacity(row_start[n]);
-        for r in rows {
-            col.extend(r.into_iter().map(|j| j as u32));
+        for (cols, _) in &blocks {
+            col.extend_from_slice(cols);
         }
+        drop(blocks);
         let mut slots = vec![u32::MAX; mesh.cells.len() * SLOT_STRIDE];
         slots
             .par_chunks_mut(SLOT_STRIDE)
