@@ -343,6 +343,42 @@ fn reduced_entries(
     out
 }
 
+/// The pattern of K_ff when every unknown is one node and the unknowns are
+/// numbered in node order ([`Refill::Rows`]): row ii is the free part of
+/// the row of node `nodes[ii]` of K, in K's order. The same rows as
+/// [`reduced_entries`] (whose merge and sort are then the identity), formed
+/// by blocks of rows in parallel and without the slot table: at 10⁶ nodes
+/// this took 0.45 s of the setup.
+fn free_rows(asm: &Assembly, index: &[usize], nodes: &[usize]) -> (Vec<usize>, Vec<u32>) {
+    let blocks: Vec<(Vec<u32>, Vec<usize>)> = nodes
+        .par_chunks(ROWS_PER_BLOCK)
+        .map(|block| {
+            let (mut idx, mut lens) = (Vec::new(), Vec::with_capacity(block.len()));
+            for &j in block {
+                let before = idx.len();
+                let row = &asm.col[asm.row_start[j]..asm.row_start[j + 1]];
+                // the unknowns are fewer than the nodes, which fit in 32 bits
+                idx.extend(row.iter().filter_map(|&c| {
+                    let ii = index[c as usize];
+                    (ii != usize::MAX).then_some(ii as u32)
+                }));
+                lens.push(idx.len() - before);
+            }
+            (idx, lens)
+        })
+        .collect();
+    let mut ptr = Vec::with_capacity(nodes.len() + 1);
+    ptr.push(0);
+    for &len in blocks.iter().flat_map(|b| &b.1) {
+        ptr.push(ptr.last().unwrap() + len);
+    }
+    let mut idx = Vec::with_capacity(*ptr.last().unwrap());
+    for (block, _) in &blocks {
+        idx.extend_from_slice(block);
+    }
+    (ptr, idx)
+}
+
 /// How the entries of a reduced matrix are refilled from K each solve.
 enum Refill {
     /// Every unknown is one node, numbered in node order (no seam pair): row
@@ -597,22 +633,22 @@ impl ReducedSystem {
                 fill[k] += 1;
             }
         }
-        let mut e = reduced_entries(asm, &index, &node_start, &nodes);
-        let entries = e.slot_start.len() - 1;
-        let refill = if nodes.len() == count {
+        let (ptr, idx, refill) = if nodes.len() == count {
             // one node an unknown, numbered in node order: see Refill::Rows
-            Refill::Rows
+            let (ptr, idx) = free_rows(asm, &index, &nodes);
+            (ptr, idx, Refill::Rows)
         } else {
-            Refill::Summed {
-                start: std::mem::take(&mut e.slot_start),
-                slots: std::mem::take(&mut e.slots),
-            }
+            let e = reduced_entries(asm, &index, &node_start, &nodes);
+            let idx = e.idx.iter().map(|&j| j as u32).collect();
+            let (start, slots) = (e.slot_start, e.slots);
+            (e.ptr, idx, Refill::Summed { start, slots })
         };
+        let entries = idx.len();
         let matrix = Csr {
             rows: count,
             cols: count,
-            ptr: e.ptr,
-            idx: e.idx.iter().map(|&j| j as u32).collect(),
+            ptr,
+            idx,
             val: vec![0.0; entries],
         };
         let method = if solver.multigrid(count) {
