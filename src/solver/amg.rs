@@ -231,29 +231,34 @@ where
 {
     let chunks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..rows.div_ceil(CHUNK))
         .into_par_iter()
-        .map(|c| {
-            let range = c * CHUNK..((c + 1) * CHUNK).min(rows);
-            let mut acc = RowAcc {
+        // one accumulator a task, not a chunk: it is as wide as the product
+        // (at 10⁶ nodes the prolongator's was 1 MB, zeroed for each of 245
+        // chunks), and every row leaves it zero again
+        .map_init(
+            || RowAcc {
                 sum: vec![0.0; cols],
                 seen: vec![false; cols],
                 cols: Vec::new(),
-            };
-            let mut lens = Vec::with_capacity(range.len());
-            let (mut idx, mut val) = (Vec::new(), Vec::new());
-            for i in range {
-                acc.cols.clear();
-                row(i, &mut acc);
-                acc.cols.sort_unstable();
-                for &j in &acc.cols {
-                    idx.push(j);
-                    val.push(acc.sum[j as usize]);
-                    acc.sum[j as usize] = 0.0;
-                    acc.seen[j as usize] = false;
+            },
+            |acc, c| {
+                let range = c * CHUNK..((c + 1) * CHUNK).min(rows);
+                let mut lens = Vec::with_capacity(range.len());
+                let (mut idx, mut val) = (Vec::new(), Vec::new());
+                for i in range {
+                    acc.cols.clear();
+                    row(i, acc);
+                    acc.cols.sort_unstable();
+                    for &j in &acc.cols {
+                        idx.push(j);
+                        val.push(acc.sum[j as usize]);
+                        acc.sum[j as usize] = 0.0;
+                        acc.seen[j as usize] = false;
+                    }
+                    lens.push(acc.cols.len());
                 }
-                lens.push(acc.cols.len());
-            }
-            (lens, idx, val)
-        })
+                (lens, idx, val)
+            },
+        )
         .collect();
     let nnz = chunks.iter().map(|c| c.1.len()).sum();
     let mut ptr = Vec::with_capacity(rows + 1);
@@ -390,23 +395,11 @@ fn jacobi_bound(a: &Csr, safe: bool) -> Result<(Vec<f64>, f64), LinearError> {
     let mut y = vec![0.0; n];
     let mut estimate = 0.0;
     for _ in 0..POWER_ITERATIONS {
-        a.spmv(&x, &mut y);
+        let [xay, xdx, yy] = power_step(a, &x, &dinv, &mut y);
         // Rayleigh quotient in the D inner product: xᵀAx / xᵀDx
-        let xay = dot(&x, &y);
-        let xdx: f64 = x
-            .par_chunks(CHUNK)
-            .zip(dinv.par_chunks(CHUNK))
-            .map(|(xs, ds)| xs.iter().zip(ds).map(|(v, d)| v * v / d).sum::<f64>())
-            .collect::<Vec<f64>>()
-            .iter()
-            .sum();
         estimate = xay / xdx;
         // x ← D⁻¹A x, normalised
-        y.par_iter_mut()
-            .zip(dinv.par_iter())
-            .with_min_len(CHUNK)
-            .for_each(|(yi, di)| *yi *= di);
-        let norm = dot(&y, &y).sqrt();
+        let norm = yy.sqrt();
         if !(norm.is_finite() && norm > 0.0) {
             break;
         }
@@ -421,6 +414,32 @@ fn jacobi_bound(a: &Csr, safe: bool) -> Result<(Vec<f64>, f64), LinearError> {
         bound
     };
     Ok((dinv, rho))
+}
+
+/// One power iteration's pass for [`jacobi_bound`]: y = D⁻¹A x, and
+/// [xᵀAx, xᵀDx, ‖D⁻¹A x‖²] summed by the chunks of [`dot`] (so the same to
+/// the bit as [`Csr::spmv`], two [`dot`]s, the scaling and a third [`dot`]
+/// one after the other, which read the vectors six times; at 10⁶ nodes this
+/// took 130 ms of each multigrid setup).
+fn power_step(a: &Csr, x: &[f64], dinv: &[f64], y: &mut [f64]) -> [f64; 3] {
+    let sums: Vec<[f64; 3]> = y
+        .par_chunks_mut(CHUNK)
+        .zip(x.par_chunks(CHUNK).zip(dinv.par_chunks(CHUNK)))
+        .enumerate()
+        .map(|(c, (ys, (xs, ds)))| {
+            // −0, as `Iterator::sum` starts: the same bits for every term
+            let mut sum = [-0.0; 3];
+            for (k, (yi, (&xi, &di))) in ys.iter_mut().zip(xs.iter().zip(ds)).enumerate() {
+                let ax = a.row_dot(c * CHUNK + k, x);
+                sum[0] += xi * ax;
+                sum[1] += xi * xi / di;
+                *yi = ax * di;
+                sum[2] += *yi * *yi;
+            }
+            sum
+        })
+        .collect();
+    std::array::from_fn(|k| sums.iter().map(|s| s[k]).sum())
 }
 
 /// Aggregates of the strong-connection graph (see the module doc); returns
