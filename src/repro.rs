@@ -97,7 +97,7 @@ pub fn run_rows(mesh: &Mesh, paper: &[(Option<f64>, f64, f64)]) -> Result<Table,
             let q = match lambda2 {
                 None => {
                     let xyz = solver::quality::positions(&surface, &mesh.uv);
-                    solver::quality::evaluate(&mesh.cells, &mesh.uv, &xyz).0
+                    solver::quality::summarize(&mesh.cells, &mesh.uv, &xyz)
                 }
                 Some(l) => {
                     solver::adapt(

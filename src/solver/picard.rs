@@ -345,7 +345,7 @@ impl<'a> Stepper<'a> {
         };
         let cur = mesh.uv.clone();
         let xyz = quality::positions(surface, &cur);
-        let (initial, _) = quality::evaluate(&mesh.cells, &cur, &xyz);
+        let initial = quality::summarize(&mesh.cells, &cur, &xyz);
         let cell_states: Vec<CellState> =
             mesh.cells.par_iter().map(|c| cell_state(&cur, c)).collect();
         Ok(Stepper {

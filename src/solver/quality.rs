@@ -194,6 +194,18 @@ pub fn cell_quality(cell: &Cell, uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> CellQuali
     // each angle once, for the statistics and for the scaled Jacobian
     let (angles, k) = corner_angles_deg(cell, xyz);
     let c = corner_stats(cell, &angles[..k]);
+    quality_with(cell, uv, xyz, &angles, &c)
+}
+
+/// [`cell_quality`] from the cell's corner angles ([`corner_angles_deg`])
+/// and their statistics ([`corner_stats`]).
+fn quality_with(
+    cell: &Cell,
+    uv: &[[f64; 2]],
+    xyz: &[[f64; 3]],
+    angles: &[Option<f64>; 4],
+    c: &Corners,
+) -> CellQuality {
     let mut corner = 0;
     let mut longest: f64 = 0.0;
     let mut shortest = f64::INFINITY;
@@ -254,28 +266,86 @@ pub fn evaluate(
     uv: &[[f64; 2]],
     xyz: &[[f64; 3]],
 ) -> (QualitySummary, Vec<CellQuality>) {
-    let per_cell: Vec<CellQuality> = cells.par_iter().map(|c| cell_quality(c, uv, xyz)).collect();
-    let parts: Vec<Corners> = cells
-        .par_chunks(CHUNK)
-        .map(|chunk| {
-            chunk.iter().fold(
-                Corners {
-                    min_angle: f64::INFINITY,
-                    max_angle: f64::NEG_INFINITY,
-                    ..Default::default()
-                },
-                |acc, cell| merge(acc, corners(cell, xyz)),
-            )
-        })
-        .collect();
-    let all = parts.into_iter().fold(
-        Corners {
-            min_angle: f64::INFINITY,
-            max_angle: f64::NEG_INFINITY,
-            ..Default::default()
-        },
-        merge,
-    );
+    let mut per_cell = vec![CellQuality::default(); cells.len()];
+    let summary = measure(cells, uv, xyz, Some(&mut per_cell));
+    (summary, per_cell)
+}
+
+/// The quality summary of a mesh on a surface (that of [`evaluate`]),
+/// without keeping the per-cell values.
+pub fn summarize(cells: &[Cell], uv: &[[f64; 2]], xyz: &[[f64; 3]]) -> QualitySummary {
+    measure(cells, uv, xyz, None)
+}
+
+/// What one chunk of cells adds to a [`QualitySummary`] in
+/// [`measure`]'s first pass.
+#[derive(Clone, Copy)]
+struct Part {
+    corners: Corners,
+    folded: usize,
+    triangles: usize,
+    aspect_max: f64,
+    aspect_sum: f64,
+    jacobian_min: f64,
+    jacobian_sum: f64,
+}
+
+/// The summary of [`evaluate`], and the per-cell values into `per_cell`
+/// when given. The first pass forms each cell's angles once, for its own
+/// values and for the corner statistics (it used to form them twice, and to
+/// go over the per-cell values seven more times one by one): the sums run
+/// over the same chunks in the same order, so the bits are the same.
+fn measure(
+    cells: &[Cell],
+    uv: &[[f64; 2]],
+    xyz: &[[f64; 3]],
+    per_cell: Option<&mut [CellQuality]>,
+) -> QualitySummary {
+    let no_corners = Corners {
+        min_angle: f64::INFINITY,
+        max_angle: f64::NEG_INFINITY,
+        ..Default::default()
+    };
+    let part = |chunk: &[Cell], mut out: Option<&mut [CellQuality]>| {
+        // −0, as `Iterator::sum` starts
+        let mut p = Part {
+            corners: no_corners,
+            folded: 0,
+            triangles: 0,
+            aspect_max: 0.0,
+            aspect_sum: -0.0,
+            jacobian_min: f64::INFINITY,
+            jacobian_sum: -0.0,
+        };
+        for (k, cell) in chunk.iter().enumerate() {
+            let (angles, n) = corner_angles_deg(cell, xyz);
+            let c = corner_stats(cell, &angles[..n]);
+            let q = quality_with(cell, uv, xyz, &angles, &c);
+            p.corners = merge(p.corners, c);
+            p.folded += usize::from(q.folded);
+            p.triangles += usize::from(!cell.is_quad());
+            p.aspect_max = p.aspect_max.max(q.aspect_ratio);
+            p.aspect_sum += q.aspect_ratio;
+            p.jacobian_min = p.jacobian_min.min(q.scaled_jacobian);
+            p.jacobian_sum += q.scaled_jacobian;
+            if let Some(out) = out.as_deref_mut() {
+                out[k] = q;
+            }
+        }
+        p
+    };
+    let parts: Vec<Part> = match per_cell {
+        Some(out) => cells
+            .par_chunks(CHUNK)
+            .zip(out.par_chunks_mut(CHUNK))
+            .map(|(chunk, out)| part(chunk, Some(out)))
+            .collect(),
+        None => cells
+            .par_chunks(CHUNK)
+            .map(|chunk| part(chunk, None))
+            .collect(),
+    };
+    let all = parts.iter().map(|p| p.corners).fold(no_corners, merge);
     let count = all.count.max(1) as f64;
     let mean = all.sum / count;
     // a second pass for the standard deviation, as the checker does, to avoid cancellation
@@ -298,34 +368,28 @@ pub fn evaluate(
         .into_iter()
         .sum();
     let std = (dev_sq / count).sqrt();
-    let ncell = per_cell.len().max(1) as f64;
-    let ordered_sum = |f: fn(&CellQuality) -> f64| -> f64 {
-        per_cell
-            .chunks(CHUNK)
-            .map(|c| c.iter().map(f).sum::<f64>())
-            .sum::<f64>()
-    };
-    let summary = QualitySummary {
+    let ncell = cells.len().max(1) as f64;
+    let triangles: usize = parts.iter().map(|p| p.triangles).sum();
+    QualitySummary {
         mean_deviation_deg: mean,
         std_deviation_deg: std,
         max_deviation_deg: all.max_dev,
         min_angle_deg: all.min_angle,
         max_angle_deg: all.max_angle,
-        folded_cells: per_cell.iter().filter(|c| c.folded).count(),
+        folded_cells: parts.iter().map(|p| p.folded).sum(),
         degenerate_corners: all.degenerate,
         corners: all.count + all.degenerate,
-        aspect_ratio_max: per_cell.iter().map(|c| c.aspect_ratio).fold(0.0, f64::max),
-        aspect_ratio_mean: ordered_sum(|c| c.aspect_ratio) / ncell,
-        scaled_jacobian_min: per_cell
+        aspect_ratio_max: parts.iter().map(|p| p.aspect_max).fold(0.0, f64::max),
+        aspect_ratio_mean: parts.iter().map(|p| p.aspect_sum).sum::<f64>() / ncell,
+        scaled_jacobian_min: parts
             .iter()
-            .map(|c| c.scaled_jacobian)
+            .map(|p| p.jacobian_min)
             .fold(f64::INFINITY, f64::min),
-        scaled_jacobian_mean: ordered_sum(|c| c.scaled_jacobian) / ncell,
+        scaled_jacobian_mean: parts.iter().map(|p| p.jacobian_sum).sum::<f64>() / ncell,
         nodes: uv.len(),
-        triangles: cells.iter().filter(|c| !c.is_quad()).count(),
-        quads: cells.iter().filter(|c| c.is_quad()).count(),
-    };
-    (summary, per_cell)
+        triangles,
+        quads: cells.len() - triangles,
+    }
 }
 
 fn merge(a: Corners, b: Corners) -> Corners {
@@ -470,6 +534,94 @@ mod tests {
                 .iter()
                 .any(|c| corner_angles_deg(c, &xyz).0.contains(&None))
         );
+    }
+
+    /// The one-pass summary is the reduction of the per-cell values as it
+    /// was written before (each cell's values alone, then the statistics
+    /// pass by pass over them), to the bit: on more than two chunks of
+    /// jittered quads and triangles of the corkscrew, with folded cells and
+    /// a zero-length edge; and `summarize` is `evaluate`'s summary.
+    #[test]
+    fn summary_is_the_reduction_of_the_cells_bit_for_bit() {
+        let (nu, nv) = (160, 50);
+        let uv: Vec<[f64; 2]> = (0..nu * nv)
+            .map(|k| {
+                let (i, j) = ((k / nv) as f64, (k % nv) as f64);
+                let jitter = 0.3 * (1.7 * i + 2.9 * j).sin();
+                [0.05 * (i + jitter), -1.5 + 0.06 * (j + 0.5 * jitter.cos())]
+            })
+            .collect();
+        let mut xyz = positions(&Builtin::Corkscrew, &uv);
+        xyz[nv + 1] = xyz[nv];
+        let mut cells = vec![];
+        for i in 0..nu - 1 {
+            for j in 0..nv - 1 {
+                let (a, b, c, d) = (
+                    i * nv + j,
+                    (i + 1) * nv + j,
+                    (i + 1) * nv + j + 1,
+                    i * nv + j + 1,
+                );
+                if (i + j) % 3 == 0 {
+                    cells.push(Cell::Tri([a, b, d]));
+                    cells.push(Cell::Tri([b, c, d]));
+                } else if (i * j) % 97 == 5 {
+                    cells.push(Cell::Quad([a, c, b, d])); // folded
+                } else {
+                    cells.push(Cell::Quad([a, b, c, d]));
+                }
+            }
+        }
+        assert!(cells.len() > 2 * CHUNK);
+        let (got, per) = evaluate(&cells, &uv, &xyz);
+        assert!(got.folded_cells > 0 && got.degenerate_corners > 0 && got.triangles > 0);
+        let want_cells: Vec<CellQuality> =
+            cells.iter().map(|c| cell_quality(c, &uv, &xyz)).collect();
+        assert_eq!(per, want_cells);
+        let none = Corners {
+            min_angle: f64::INFINITY,
+            max_angle: f64::NEG_INFINITY,
+            ..Default::default()
+        };
+        let all = cells
+            .chunks(CHUNK)
+            .map(|ch| ch.iter().fold(none, |a, c| merge(a, corners(c, &xyz))))
+            .fold(none, merge);
+        let ordered = |f: fn(&CellQuality) -> f64| -> f64 {
+            per.chunks(CHUNK)
+                .map(|c| c.iter().map(f).sum::<f64>())
+                .sum::<f64>()
+        };
+        let n = cells.len() as f64;
+        let bits = |x: f64| x.to_bits();
+        assert_eq!(
+            bits(got.mean_deviation_deg),
+            bits(all.sum / all.count as f64)
+        );
+        assert_eq!(bits(got.max_deviation_deg), bits(all.max_dev));
+        assert_eq!(bits(got.min_angle_deg), bits(all.min_angle));
+        assert_eq!(bits(got.max_angle_deg), bits(all.max_angle));
+        assert_eq!(got.degenerate_corners, all.degenerate);
+        assert_eq!(got.corners, all.count + all.degenerate);
+        assert_eq!(got.folded_cells, per.iter().filter(|c| c.folded).count());
+        let aspect_max = per.iter().map(|c| c.aspect_ratio).fold(0.0, f64::max);
+        assert_eq!(bits(got.aspect_ratio_max), bits(aspect_max));
+        assert_eq!(
+            bits(got.aspect_ratio_mean),
+            bits(ordered(|c| c.aspect_ratio) / n)
+        );
+        let sj_min = per
+            .iter()
+            .map(|c| c.scaled_jacobian)
+            .fold(f64::INFINITY, f64::min);
+        assert_eq!(bits(got.scaled_jacobian_min), bits(sj_min));
+        assert_eq!(
+            bits(got.scaled_jacobian_mean),
+            bits(ordered(|c| c.scaled_jacobian) / n)
+        );
+        assert_eq!(got.triangles + got.quads, cells.len());
+        assert_eq!(got.triangles, cells.iter().filter(|c| !c.is_quad()).count());
+        assert_eq!(summarize(&cells, &uv, &xyz), got);
     }
 
     /// METHOD.md: the 21 × 21 uniform corkscrew grid gives 31.0 / 13.8.
