@@ -10,6 +10,7 @@
 
 mod common;
 
+use beltrami::solver::mesh::Topology;
 use beltrami::solver::picard::{Step, Stepper};
 use beltrami::solver::{LinearSolver, Params, quality};
 use common::{Case, cases, surface};
@@ -32,8 +33,16 @@ fn par() -> faer::Par {
 fn with_stepper(case: &Case, f: impl FnOnce(&mut Stepper<'_>)) {
     let mesh = case.mesh();
     let params = Params::default();
-    let mut s = Stepper::new(&mesh, surface(case), &params, par(), LinearSolver::Auto)
-        .expect("the benchmark mesh sets up");
+    let topology = Topology::build(&mesh).expect("a valid benchmark mesh");
+    let mut s = Stepper::new(
+        &mesh,
+        topology,
+        surface(case),
+        &params,
+        par(),
+        LinearSolver::Auto,
+    )
+    .expect("the benchmark mesh sets up");
     f(&mut s);
 }
 

@@ -254,7 +254,7 @@ pub fn adapt_owned(
     progress: &mut dyn Progress,
 ) -> Result<Adapted, SolveError> {
     params.validate()?;
-    let check = mesh.validate(&surface.domain())?;
+    let (check, topology) = mesh.validate_with_topology(&surface.domain())?;
     let threads = match parallelism {
         Parallelism::Sequential => 1,
         Parallelism::Threads(0) => std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -271,8 +271,11 @@ pub fn adapt_owned(
         .map_err(|e| SolveError::Threads(e.to_string()))?;
     pool.install(|| {
         picard::run(
-            mesh,
-            check.reoriented,
+            picard::Validated {
+                mesh,
+                topology,
+                reoriented: check.reoriented,
+            },
             surface,
             params,
             par,

@@ -287,11 +287,13 @@ pub struct Stepper<'a> {
 }
 
 impl<'a> Stepper<'a> {
-    /// Sets an adaptation up on a validated mesh (see [`Mesh::validate`]),
-    /// inside the thread pool the caller chose; `par` is the linear algebra's
-    /// share of it.
+    /// Sets an adaptation up on a validated mesh and the topology its
+    /// validation built (see [`Mesh::validate_with_topology`]), inside the
+    /// thread pool the caller chose; `par` is the linear algebra's share of
+    /// it.
     pub fn new(
         mesh: &'a Mesh,
+        mut topology: Topology,
         surface: &'a dyn Surface,
         params: &'a Params,
         par: faer::Par,
@@ -299,7 +301,6 @@ impl<'a> Stepper<'a> {
     ) -> Result<Self, SolveError> {
         let start = Instant::now();
         let domain = surface.domain();
-        let mut topology = Topology::build(mesh)?;
         let constraints = Constraints::new(
             params.boundary,
             mesh,
@@ -558,11 +559,22 @@ impl<'a> Stepper<'a> {
     }
 }
 
+/// A mesh that passed [`Mesh::validate_with_topology`], with the topology
+/// it built and whether it reversed the cells.
+pub(super) struct Validated {
+    pub mesh: Mesh,
+    pub topology: Topology,
+    pub reoriented: bool,
+}
+
 /// Runs the Picard iteration on a validated mesh. Called by [`super::adapt`]
 /// inside the thread pool the caller chose.
 pub(super) fn run(
-    mesh: Mesh,
-    reoriented: bool,
+    Validated {
+        mesh,
+        topology,
+        reoriented,
+    }: Validated,
     surface: &dyn Surface,
     params: &Params,
     par: faer::Par,
@@ -570,7 +582,7 @@ pub(super) fn run(
     progress: &mut dyn Progress,
 ) -> Result<Adapted, SolveError> {
     let start = Instant::now();
-    let mut s = Stepper::new(&mesh, surface, params, par, solver)?;
+    let mut s = Stepper::new(&mesh, topology, surface, params, par, solver)?;
     let initial = s.initial.clone();
     let mut best = (initial.folded_cells, initial.mean_deviation_deg, 0usize);
     // the best iterate's nodes are kept only where they may be returned
