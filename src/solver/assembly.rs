@@ -548,7 +548,14 @@ impl Assembly {
             }
         }
         drop(written);
-        let zeros = |len: usize| (0..len).map(|_| AtomicU64::new(0)).collect::<Vec<_>>();
+        // in parallel: K's values are 72 MB at 10⁶ nodes, and their first
+        // touch (the page faults) is most of the cost
+        let zeros = |len: usize| {
+            (0..len)
+                .into_par_iter()
+                .map(|_| AtomicU64::new(0))
+                .collect::<Vec<_>>()
+        };
         Assembly {
             values: zeros(col.len()),
             rhs: [zeros(n), zeros(n)],
