@@ -55,7 +55,7 @@ use rayon::prelude::*;
 use serde::Deserialize;
 
 use super::FormatError;
-use crate::solver::mesh::{Cell, Mesh};
+use crate::solver::mesh::{Cell, Mesh, RawCell};
 use crate::solver::metric::unit_normal;
 use crate::solver::quality::CellQuality;
 use crate::solver::surface::{Domain, Surface};
@@ -834,28 +834,81 @@ struct Extras {
 
 #[derive(Deserialize)]
 struct BeltramiExtras {
-    cells: Vec<Vec<i64>>,
+    cells: Vec<ExtrasCell>,
+}
+
+/// One cell of the extras: a list of integers, read without a vector.
+struct ExtrasCell(RawCell);
+
+impl<'de> Deserialize<'de> for ExtrasCell {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct V;
+        impl<'de> serde::de::Visitor<'de> for V {
+            type Value = ExtrasCell;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a list of node indices")
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<ExtrasCell, A::Error> {
+                let mut cell = RawCell::default();
+                while let Some(i) = seq.next_element::<i64>()? {
+                    cell.push(i);
+                }
+                Ok(ExtrasCell(cell))
+            }
+        }
+        d.deserialize_seq(V)
+    }
 }
 
 /// The cells in a mesh's extras, if they are there in the encoder's shape.
-fn extras_cells(raw: &RawValue) -> Option<Vec<Vec<i64>>> {
-    serde_json::from_str::<Extras>(raw.get())
+fn extras_cells(raw: &RawValue) -> Option<Vec<RawCell>> {
+    let cells = serde_json::from_str::<Extras>(raw.get())
         .ok()?
-        .beltrami
-        .map(|b| b.cells)
+        .beltrami?
+        .cells;
+    Some(cells.into_iter().map(|c| c.0).collect())
+}
+
+/// The extras the encoder writes, `{"beltrami":{"cells":[[a,b,c],…]}}`,
+/// serialised straight from the cells (a `serde_json::Value` of them was
+/// five allocations a cell).
+fn extras_json(cells: &[Cell]) -> String {
+    struct Cells<'a>(&'a [Cell]);
+    impl serde::Serialize for Cells<'_> {
+        fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            s.collect_seq(self.0.iter().map(Cell::nodes))
+        }
+    }
+    #[derive(serde::Serialize)]
+    struct Inner<'a> {
+        cells: Cells<'a>,
+    }
+    #[derive(serde::Serialize)]
+    struct Outer<'a> {
+        beltrami: Inner<'a>,
+    }
+    serde_json::to_string(&Outer {
+        beltrami: Inner {
+            cells: Cells(cells),
+        },
+    })
+    .expect("integers serialise")
 }
 
 /// Whether `indices` are exactly the encoder's triangles of `cells`.
-fn is_split_of(cells: &[Vec<i64>], indices: &[u32]) -> bool {
+fn is_split_of(cells: &[RawCell], indices: &[u32]) -> bool {
     let mut k = 0;
     for c in cells {
-        let corners: &[usize] = match c.len() {
-            3 => &[0, 1, 2],
-            4 => &[0, 1, 2, 0, 2, 3],
+        let (corners, nodes): (&[usize], _) = match c.nodes() {
+            Some(n @ [_, _, _]) => (&[0, 1, 2], n),
+            Some(n @ [_, _, _, _]) => (&[0, 1, 2, 0, 2, 3], n),
             _ => return false,
         };
         for &j in corners {
-            if indices.get(k).map(|&i| i as i64) != Some(c[j]) {
+            if indices.get(k).map(|&i| i as i64) != Some(nodes[j]) {
                 return false;
             }
             k += 1;
@@ -1375,8 +1428,7 @@ fn document(
         None,
     );
 
-    let cells: Vec<&[usize]> = mesh.cells.iter().map(|c| c.nodes()).collect();
-    let extras = serde_json::json!({"beltrami": {"cells": cells}}).to_string();
+    let extras = extras_json(&mesh.cells);
     let gltf_mesh = w.root.push(gltf_json::Mesh {
         extensions: None,
         extras: Some(RawValue::from_string(extras).expect("serde_json wrote valid JSON")),
@@ -1586,6 +1638,36 @@ mod tests {
         ];
         let tc: Vec<[f32; 2]> = p.iter().map(|x| [x[0], x[1]]).collect();
         doc(&p, Some(&tc), None)
+    }
+
+    /// The extras are the JSON of the cells' node lists, as a
+    /// `serde_json::Value` of them prints, and read back as the same cells;
+    /// a cell of another length or a non-integer index is not the encoder's.
+    #[test]
+    fn extras_are_the_json_of_the_cells() {
+        let cells = vec![
+            Cell::Quad([0, 1, 4, 3]),
+            Cell::Tri([1, 2, 4]),
+            Cell::Tri([2, 5, 4]),
+            Cell::Quad([3, 4, 7, 6]),
+        ];
+        let lists: Vec<&[usize]> = cells.iter().map(|c| c.nodes()).collect();
+        let want = json!({"beltrami": {"cells": lists}}).to_string();
+        let got = extras_json(&cells);
+        assert_eq!(got, want);
+        let raw = RawValue::from_string(got).unwrap();
+        let read = extras_cells(&raw).expect("the encoder's extras");
+        let nodes: Vec<Vec<i64>> = read.iter().map(|c| c.nodes().unwrap().to_vec()).collect();
+        let want: Vec<Vec<i64>> = lists
+            .iter()
+            .map(|l| l.iter().map(|&i| i as i64).collect())
+            .collect();
+        assert_eq!(nodes, want);
+        let five = RawValue::from_string(r#"{"beltrami":{"cells":[[0,1,2,3,4]]}}"#.into()).unwrap();
+        assert_eq!(extras_cells(&five).unwrap()[0].len, 5);
+        assert!(!is_split_of(&extras_cells(&five).unwrap(), &[0, 1, 2]));
+        let float = RawValue::from_string(r#"{"beltrami":{"cells":[[0,1,2.5]]}}"#.into()).unwrap();
+        assert!(extras_cells(&float).is_none());
     }
 
     #[test]

@@ -23,7 +23,7 @@ use serde::de::{self, Deserializer, IgnoredAny, MapAccess, SeqAccess, Visitor};
 use serde::{Deserialize, Serialize};
 
 use super::FormatError;
-use crate::solver::mesh::Mesh;
+use crate::solver::mesh::{Mesh, RawCell};
 use crate::solver::surface::Surface;
 
 /// Reads a mesh from JSON. Checks the JSON shape, cell arity and index range;
@@ -169,19 +169,19 @@ impl Entry for Uv {
 }
 
 impl Entry for CellNodes {
-    type Value = Vec<i64>;
+    type Value = RawCell;
     const FIELD: &'static str = "cells";
     const SHAPE: &'static str = "a list of node indices (integers)";
-    fn from_seq<'de, A: SeqAccess<'de>>(mut seq: A) -> Result<Option<Vec<i64>>, A::Error> {
-        let mut nodes = Vec::with_capacity(4);
+    fn from_seq<'de, A: SeqAccess<'de>>(mut seq: A) -> Result<Option<RawCell>, A::Error> {
+        let mut cell = RawCell::default();
         let mut ok = true;
         while let Some(Integer(i)) = seq.next_element()? {
             match i {
-                Some(i) => nodes.push(i),
+                Some(i) => cell.push(i),
                 None => ok = false,
             }
         }
-        Ok(ok.then_some(nodes))
+        Ok(ok.then_some(cell))
     }
 }
 

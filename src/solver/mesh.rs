@@ -211,6 +211,43 @@ pub fn count_folded(uv: &[[f64; 2]], cells: &[Cell]) -> usize {
     cells.iter().filter(|c| is_folded(uv, c)).count()
 }
 
+/// A cell as a reader found it, before [`Mesh::from_indices`] checks it:
+/// how many node indices it listed, and the first four of them (a list of
+/// another length is an error, which names the length). Fixed-size, so
+/// that a reader keeps no vector a cell: at 10⁶ cells those were 10⁶
+/// allocations of the JSON and `.glb` readers.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RawCell {
+    pub len: usize,
+    pub first: [i64; 4],
+}
+
+impl RawCell {
+    /// The cell of a list of node indices.
+    pub fn from_slice(nodes: &[i64]) -> Self {
+        let mut c = RawCell::default();
+        for &i in nodes {
+            c.push(i);
+        }
+        c
+    }
+
+    /// Appends one node index (one past the fourth is counted, not kept).
+    #[inline]
+    pub fn push(&mut self, node: i64) {
+        if let Some(slot) = self.first.get_mut(self.len) {
+            *slot = node;
+        }
+        self.len += 1;
+    }
+
+    /// The node indices of a triangle or a quadrilateral; None for any
+    /// other length.
+    pub fn nodes(&self) -> Option<&[i64]> {
+        matches!(self.len, 3 | 4).then(|| &self.first[..self.len])
+    }
+}
+
 impl Mesh {
     pub fn new(uv: Vec<[f64; 2]>, cells: Vec<Cell>) -> Self {
         Self { uv, cells }
@@ -218,18 +255,18 @@ impl Mesh {
 
     /// Builds a mesh from untrusted index lists (as read from a file), checking
     /// cell arity and index range.
-    pub fn from_indices(uv: Vec<[f64; 2]>, cells: &[Vec<i64>]) -> Result<Mesh, MeshError> {
+    pub fn from_indices(uv: Vec<[f64; 2]>, cells: &[RawCell]) -> Result<Mesh, MeshError> {
         let n = uv.len();
         let mut out = Vec::with_capacity(cells.len());
         let mut buf = [0usize; 4];
         for (ci, c) in cells.iter().enumerate() {
-            if c.len() != 3 && c.len() != 4 {
+            let Some(nodes) = c.nodes() else {
                 return Err(MeshError::CellArity {
                     cell: ci,
-                    len: c.len(),
+                    len: c.len,
                 });
-            }
-            for (k, &i) in c.iter().enumerate() {
+            };
+            for (k, &i) in nodes.iter().enumerate() {
                 if i < 0 || i as u64 >= n as u64 {
                     return Err(MeshError::IndexOutOfRange {
                         cell: ci,
@@ -239,7 +276,7 @@ impl Mesh {
                 }
                 buf[k] = i as usize;
             }
-            out.push(Cell::from_slice(&buf[..c.len()]).expect("arity checked"));
+            out.push(Cell::from_slice(&buf[..nodes.len()]).expect("arity checked"));
         }
         Ok(Mesh { uv, cells: out })
     }
@@ -722,7 +759,7 @@ mod tests {
     fn errors_name_the_fault() {
         let uv = vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
         assert_eq!(
-            Mesh::from_indices(uv.clone(), &[vec![0, 1, 3]]).unwrap_err(),
+            Mesh::from_indices(uv.clone(), &[RawCell::from_slice(&[0, 1, 3])]).unwrap_err(),
             MeshError::IndexOutOfRange {
                 cell: 0,
                 index: 3,
@@ -730,10 +767,10 @@ mod tests {
             }
         );
         assert_eq!(
-            Mesh::from_indices(uv.clone(), &[vec![0, 1, 2, 0, 1]]).unwrap_err(),
+            Mesh::from_indices(uv.clone(), &[RawCell::from_slice(&[0, 1, 2, 0, 1])]).unwrap_err(),
             MeshError::CellArity { cell: 0, len: 5 }
         );
-        let mut m = Mesh::from_indices(uv.clone(), &[vec![0, 1, 1]]).unwrap();
+        let mut m = Mesh::from_indices(uv.clone(), &[RawCell::from_slice(&[0, 1, 1])]).unwrap();
         assert_eq!(
             m.validate(&unit()).unwrap_err(),
             MeshError::RepeatedNode { cell: 0, node: 1 }
