@@ -201,6 +201,20 @@ pub struct Workspace {
     /// refill formed it (see [`ReducedSystem::refill`]).
     residual: Vec<f64>,
     multigrid: amg::Workspace,
+    direct: DirectWork,
+}
+
+/// CG's residual, preconditioned residual, direction and K × direction on
+/// the direct path. Kept, not allocated each solve: two solves a Picard
+/// iteration took four zeroed vectors each, and as the allocator gave the
+/// top of its heap back and took it again, a Table 1 row (400 iterations)
+/// faulted in about 2600 fresh pages for them.
+#[derive(Default)]
+struct DirectWork {
+    r: Vec<f64>,
+    z: Vec<f64>,
+    p: Vec<f64>,
+    q: Vec<f64>,
 }
 
 /// Which linear solver the reduced systems use.
@@ -744,15 +758,22 @@ impl ReducedSystem {
     /// column of `self.rhs`, from `x` (in/out), whose residual `r0` the
     /// refill may have formed. Returns the iterations used, or None when a
     /// column did not converge.
-    fn direct_pcg(&mut self, x: &mut [f64], r0: Option<&[f64]>) -> Option<usize> {
+    fn direct_pcg(
+        &mut self,
+        x: &mut [f64],
+        r0: Option<&[f64]>,
+        work: &mut DirectWork,
+    ) -> Option<usize> {
         let m = self.unknowns();
         let k = self.coords.len();
+        let DirectWork { r, z, p, q } = work;
         let b = std::mem::take(&mut self.rhs);
-        let mut r = vec![0.0; m * k];
+        // every vector is written whole before it is read
+        r.resize(m * k, 0.0);
         match r0 {
             Some(r0) => r.copy_from_slice(r0),
             None => {
-                self.multiply(x, &mut r);
+                self.multiply(x, r);
                 r.par_iter_mut().zip(&b).for_each(|(ri, bi)| *ri = bi - *ri);
             }
         }
@@ -769,13 +790,15 @@ impl ReducedSystem {
         let Method::Direct { chol, .. } = &mut self.method else {
             unreachable!("direct_pcg on a multigrid system")
         };
-        let mut z = r.clone();
-        chol.precondition_in_place(&mut z, k);
-        let mut p = z.clone();
+        z.clear();
+        z.extend_from_slice(r);
+        chol.precondition_in_place(z, k);
+        p.clear();
+        p.extend_from_slice(z);
         let mut rz: Vec<f64> = (0..k)
             .map(|c| dot(&r[c * m..(c + 1) * m], &z[c * m..(c + 1) * m]))
             .collect();
-        let mut q = vec![0.0; m * k];
+        q.resize(m * k, 0.0);
         let mut used = 0;
         let mut result = None;
         while result.is_none() {
@@ -818,8 +841,8 @@ impl ReducedSystem {
                 result = Some(Some(used));
                 break;
             }
-            z.copy_from_slice(&r);
-            chol.precondition_in_place(&mut z, k);
+            z.copy_from_slice(r);
+            chol.precondition_in_place(z, k);
             for c in 0..k {
                 if done[c] {
                     continue;
@@ -860,6 +883,7 @@ impl ReducedSystem {
             start,
             residual,
             multigrid,
+            direct,
         } = ws;
         residual.resize(m * columns, 0.0);
         let refilled = self.refill(asm, fixed, lambda2, uv, out, residual);
@@ -876,7 +900,7 @@ impl ReducedSystem {
         if self.is_multigrid() {
             self.solve_multigrid(x, start, multigrid, refilled.finest_bound, r0)?;
         } else {
-            self.solve_direct(x, r0)?;
+            self.solve_direct(x, r0, direct)?;
         }
         for (k, &c) in self.coords.iter().enumerate() {
             for (ii, r) in x[k * m..(k + 1) * m].iter().enumerate() {
@@ -1005,11 +1029,16 @@ impl ReducedSystem {
     }
 
     /// The direct path: CG on a stale factor, else refactorise and solve.
-    fn solve_direct(&mut self, x: &mut [f64], r0: Option<&[f64]>) -> Result<(), LinearError> {
+    fn solve_direct(
+        &mut self,
+        x: &mut [f64],
+        r0: Option<&[f64]>,
+        work: &mut DirectWork,
+    ) -> Result<(), LinearError> {
         let Method::Direct { usable_factor, .. } = &self.method else {
             unreachable!("solve_direct on a multigrid system")
         };
-        if *usable_factor && let Some(used) = self.direct_pcg(x, r0) {
+        if *usable_factor && let Some(used) = self.direct_pcg(x, r0, work) {
             self.stats.cg_solves += 1;
             self.stats.cg_iterations += used;
             if let Method::Direct {
