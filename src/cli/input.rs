@@ -85,11 +85,7 @@ pub fn save_mesh(
     use std::io::Write;
     write_atomically(path, |f| match MeshFile::of(path) {
         MeshFile::Json => json::encode_to(mesh, surface, f),
-        MeshFile::Glb => f.write_all(&crate::formats::gltf::encode_glb(
-            mesh,
-            surface,
-            Some(cell_quality),
-        )),
+        MeshFile::Glb => crate::formats::gltf::encode_glb_to(mesh, surface, Some(cell_quality), f),
         MeshFile::Gltf => f.write_all(&crate::formats::gltf::encode_gltf(
             mesh,
             surface,

@@ -1140,24 +1140,62 @@ pub fn encode_glb(
     surface: &dyn Surface,
     cell_quality: Option<&[CellQuality]>,
 ) -> Vec<u8> {
+    let glb = glb_chunks(mesh, surface, cell_quality);
+    let length = glb_length(&glb);
+    assert!(
+        u32::try_from(length).is_ok(),
+        "the mesh is too large for a .glb ({length} bytes)"
+    );
+    glb.to_vec().expect("writing to a Vec cannot fail")
+}
+
+/// [`encode_glb`] into `w`: the same bytes, written from the document's two
+/// chunks without the whole file formed in memory first (at 10⁶ nodes a
+/// copy of 120 MB). A mesh too large for a `.glb` is an error here.
+pub fn encode_glb_to(
+    mesh: &Mesh,
+    surface: &dyn Surface,
+    cell_quality: Option<&[CellQuality]>,
+    w: &mut dyn std::io::Write,
+) -> std::io::Result<()> {
+    let glb = glb_chunks(mesh, surface, cell_quality);
+    let length = glb_length(&glb);
+    if u32::try_from(length).is_err() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("the mesh is too large for a .glb ({length} bytes)"),
+        ));
+    }
+    glb.to_writer(w).map_err(|e| match e {
+        ::gltf::Error::Io(e) => e,
+        other => std::io::Error::other(other.to_string()),
+    })
+}
+
+/// The `.glb` of a mesh as its JSON and BIN chunks.
+fn glb_chunks(
+    mesh: &Mesh,
+    surface: &dyn Surface,
+    cell_quality: Option<&[CellQuality]>,
+) -> ::gltf::binary::Glb<'static> {
     let (root, bin) = document(mesh, surface, cell_quality);
     let json = gltf_json::serialize::to_vec(&root).expect("a glTF document serialises");
-    let glb = ::gltf::binary::Glb {
+    ::gltf::binary::Glb {
         header: ::gltf::binary::Header {
             magic: *b"glTF",
             version: 2,
-            length: 0, // computed by `to_vec`
+            length: 0, // computed by `to_writer`
         },
         json: Cow::Owned(json),
         bin: (!bin.is_empty()).then_some(Cow::Owned(bin)),
-    };
-    let out = glb.to_vec().expect("writing to a Vec cannot fail");
-    assert!(
-        u32::try_from(out.len()).is_ok(),
-        "the mesh is too large for a .glb ({} bytes)",
-        out.len()
-    );
-    out
+    }
+}
+
+/// The length of a `.glb` file of these chunks: the header, each chunk's
+/// header and its bytes padded to a multiple of four.
+fn glb_length(glb: &::gltf::binary::Glb<'_>) -> usize {
+    let chunk = |len: usize| 8 + len.div_ceil(4) * 4;
+    12 + chunk(glb.json.len()) + glb.bin.as_ref().map_or(0, |b| chunk(b.len()))
 }
 
 /// The mesh as glTF JSON (`.gltf`) with the buffer embedded as a base64 data
@@ -1668,6 +1706,21 @@ mod tests {
         assert!(!is_split_of(&extras_cells(&five).unwrap(), &[0, 1, 2]));
         let float = RawValue::from_string(r#"{"beltrami":{"cells":[[0,1,2.5]]}}"#.into()).unwrap();
         assert!(extras_cells(&float).is_none());
+    }
+
+    /// The streamed `.glb` is the in-memory one, byte for byte, and its
+    /// length the one the header states.
+    #[test]
+    fn glb_written_to_a_stream_is_the_same_file() {
+        let s = Builtin::Corkscrew;
+        let mesh = generate::split_triangles(&s.domain(), 7, 5, Diagonal::AntiDiagonal).unwrap();
+        let whole = encode_glb(&mesh, &s, None);
+        let mut streamed = Vec::new();
+        encode_glb_to(&mesh, &s, None, &mut streamed).unwrap();
+        assert_eq!(streamed, whole);
+        let stated = u32::from_le_bytes(whole[8..12].try_into().unwrap()) as usize;
+        assert_eq!(stated, whole.len());
+        assert_eq!(glb_length(&glb_chunks(&mesh, &s, None)), whole.len());
     }
 
     #[test]
