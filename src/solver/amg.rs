@@ -383,10 +383,16 @@ pub const RHO_SAFETY: f64 = 1.1;
 /// With `safe`, the Gershgorin bound itself: a true upper bound, for meshes
 /// whose largest eigenvectors are local (a few badly shaped cells of an
 /// unstructured mesh) and escape the power iteration.
-fn jacobi_bound(a: &Csr, safe: bool) -> Result<(Vec<f64>, f64), LinearError> {
+///
+/// The Gershgorin bound comes back too, as the smoother's [`Smoother::bound`].
+fn jacobi_bound(a: &Csr, safe: bool) -> Result<Smoother, LinearError> {
     let (dinv, bound) = gershgorin(a)?;
     if safe {
-        return Ok((dinv, bound));
+        return Ok(Smoother {
+            dinv,
+            rho: bound,
+            bound,
+        });
     }
     let n = a.rows;
     let mut x: Vec<f64> = (0..n)
@@ -413,7 +419,7 @@ fn jacobi_bound(a: &Csr, safe: bool) -> Result<(Vec<f64>, f64), LinearError> {
     } else {
         bound
     };
-    Ok((dinv, rho))
+    Ok(Smoother { dinv, rho, bound })
 }
 
 /// One power iteration's pass for [`jacobi_bound`]: y = D⁻¹A x, and
@@ -643,17 +649,23 @@ impl Hierarchy {
                 break;
             }
             let theta = STRENGTH_THETA * 0.5f64.powi(levels.len() as i32);
-            let (agg, count) = aggregate(op, theta);
-            // coarsening stalled: solve this level directly
+            // the aggregation is sequential and the power iteration parallel:
+            // side by side, the one runs while the other's chunks fill the
+            // other threads (the finest level at 10⁶ nodes, 2 cores: the two
+            // and a second Gershgorin pass took 214 ms, one after the other;
+            // side by side, the bound from the first pass, 185 ms)
+            let ((agg, count), smoother) =
+                rayon::join(|| aggregate(op, theta), || jacobi_bound(op, safe));
+            // coarsening stalled: solve this level directly (and a smoother
+            // it then does not need decides nothing)
             if count * 10 > op.rows * 9 || count == 0 {
                 break;
             }
-            let (dinv, rho) = jacobi_bound(op, safe)?;
-            let (_, bound) = gershgorin(op)?;
-            let p = prolongator(op, &agg, count, &dinv, rho);
+            let smoother = smoother?;
+            let p = prolongator(op, &agg, count, &smoother.dinv, smoother.rho);
             let r = p.transpose();
             let coarse = galerkin(&r, op, &p);
-            smoothers.push(Smoother { dinv, rho, bound });
+            smoothers.push(smoother);
             levels.push(Level { p, r, coarse });
         }
         let last = levels.last().map_or(a, |l| &l.coarse);
@@ -687,9 +699,7 @@ impl Hierarchy {
         for l in 0..self.levels.len() {
             let (done, rest) = self.levels.split_at_mut(l);
             let op = done.last().map_or(a, |d| &d.coarse);
-            let (dinv, rho) = jacobi_bound(op, self.safe)?;
-            let (_, bound) = gershgorin(op)?;
-            self.smoothers[l] = Smoother { dinv, rho, bound };
+            self.smoothers[l] = jacobi_bound(op, self.safe)?;
             let level = &mut rest[0];
             level.coarse = galerkin(&level.r, op, &level.p);
         }
