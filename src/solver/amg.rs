@@ -130,26 +130,56 @@ impl Csr {
     }
 
     /// The transpose, columns sorted.
+    ///
+    /// In parallel by ranges of the output's rows (this matrix's columns),
+    /// one range a thread: each reads every entry and keeps those of its
+    /// range, so it alone writes its part of the output, and the result is
+    /// the same for any number of threads. The reads are sequential and
+    /// cheap beside the scattered writes, which the ranges share out.
     pub fn transpose(&self) -> Csr {
+        let parts = rayon::current_num_threads()
+            .min(self.cols.div_ceil(CHUNK))
+            .max(1);
+        let bounds: Vec<usize> = (0..=parts).map(|k| k * self.cols / parts).collect();
+        // each range's row lengths, ptr[j + 1] = the entries of column j
         let mut ptr = vec![0usize; self.cols + 1];
-        for &j in &self.idx {
-            ptr[j as usize + 1] += 1;
-        }
+        split_by(&mut ptr[1..], &bounds)
+            .into_par_iter()
+            .for_each(|(lo, counts)| {
+                let hi = lo + counts.len();
+                for &j in &self.idx {
+                    let j = j as usize;
+                    if (lo..hi).contains(&j) {
+                        counts[j - lo] += 1;
+                    }
+                }
+            });
         for j in 0..self.cols {
             ptr[j + 1] += ptr[j];
         }
-        let mut fill = ptr.clone();
         let mut idx = vec![0u32; self.nnz()];
         let mut val = vec![0.0; self.nnz()];
-        for i in 0..self.rows {
-            let (ri, rv) = self.row(i);
-            for (&j, &a) in ri.iter().zip(rv) {
-                let p = &mut fill[j as usize];
-                idx[*p] = i as u32;
-                val[*p] = a;
-                *p += 1;
-            }
-        }
+        let starts: Vec<usize> = bounds.iter().map(|&b| ptr[b]).collect();
+        split_by(&mut idx, &starts)
+            .into_par_iter()
+            .zip(split_by(&mut val, &starts))
+            .zip(bounds.par_windows(2))
+            .for_each(|(((base, idx), (_, val)), range)| {
+                let (lo, hi) = (range[0], range[1]);
+                let mut fill: Vec<usize> = ptr[lo..hi].iter().map(|&p| p - base).collect();
+                for i in 0..self.rows {
+                    let (ri, rv) = self.row(i);
+                    for (&j, &a) in ri.iter().zip(rv) {
+                        let j = j as usize;
+                        if (lo..hi).contains(&j) {
+                            let p = &mut fill[j - lo];
+                            idx[*p] = i as u32;
+                            val[*p] = a;
+                            *p += 1;
+                        }
+                    }
+                }
+            });
         Csr {
             rows: self.cols,
             cols: self.rows,
@@ -198,6 +228,19 @@ impl Csr {
             values,
         )
     }
+}
+
+/// `v` cut at the offsets `at` (from `at[0]` to the last, increasing), each
+/// piece with the offset it starts at.
+fn split_by<'a, T>(mut v: &'a mut [T], at: &[usize]) -> Vec<(usize, &'a mut [T])> {
+    let mut pieces = Vec::with_capacity(at.len().saturating_sub(1));
+    v = &mut v[at[0]..];
+    for w in at.windows(2) {
+        let (piece, rest) = v.split_at_mut(w[1] - w[0]);
+        pieces.push((w[0], piece));
+        v = rest;
+    }
+    pieces
 }
 
 /// A dense accumulator for one row of a sparse product: the columns touched
@@ -1141,6 +1184,56 @@ mod tests {
                 })
         };
         assert_eq!(run(1), run(3));
+    }
+
+    /// The transpose by ranges of columns is the entry-by-entry one, the
+    /// same for any number of threads (and so of ranges), and undoes itself.
+    #[test]
+    fn transpose_moves_every_entry_and_undoes_itself() {
+        // 3000 × 10 000, about 7 entries a row, some rows and columns empty
+        let (rows, cols) = (3000usize, 10_000usize);
+        let mut ptr = vec![0];
+        let (mut idx, mut val) = (vec![], vec![]);
+        for i in 0..rows {
+            let mut row: Vec<u32> = (0..(i * 7 % 15))
+                .map(|k| ((i * 7919 + k * 104_729) % cols) as u32)
+                .collect();
+            row.sort_unstable();
+            row.dedup();
+            for &j in &row {
+                idx.push(j);
+                val.push(i as f64 + j as f64 / 16_384.0);
+            }
+            ptr.push(idx.len());
+        }
+        let a = Csr {
+            rows,
+            cols,
+            ptr,
+            idx,
+            val,
+        };
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| a.transpose())
+        };
+        let t = on(3);
+        assert_eq!((t.rows, t.cols, t.nnz()), (cols, rows, a.nnz()));
+        for i in 0..rows {
+            let (ri, rv) = a.row(i);
+            for (&j, &v) in ri.iter().zip(rv) {
+                let (ti, tv) = t.row(j as usize);
+                let p = ti.binary_search(&(i as u32)).expect("entry moved");
+                assert_eq!(tv[p], v);
+            }
+        }
+        assert!((0..cols).all(|j| t.row(j).0.windows(2).all(|w| w[0] < w[1])));
+        assert_eq!(on(1), t);
+        assert_eq!(on(2), t);
+        assert_eq!(on(3).transpose(), a);
     }
 
     #[test]
