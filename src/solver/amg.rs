@@ -303,18 +303,28 @@ where
             },
         )
         .collect();
-    let nnz = chunks.iter().map(|c| c.1.len()).sum();
     let mut ptr = Vec::with_capacity(rows + 1);
     ptr.push(0);
-    let mut idx = Vec::with_capacity(nnz);
-    let mut val = Vec::with_capacity(nnz);
-    for (lens, ci, cv) in chunks {
+    for (lens, ..) in &chunks {
         for l in lens {
             ptr.push(ptr.last().unwrap() + l);
         }
-        idx.extend_from_slice(&ci);
-        val.extend_from_slice(&cv);
     }
+    // the chunks' entries copied to their places in parallel (at 10⁶ nodes
+    // the prolongator's are 30 MB, which one thread copied, and faulted in)
+    let nnz = ptr[rows];
+    let starts: Vec<usize> = (0..=chunks.len())
+        .map(|c| ptr[(c * CHUNK).min(rows)])
+        .collect();
+    let (mut idx, mut val) = (vec![0u32; nnz], vec![0.0; nnz]);
+    split_by(&mut idx, &starts)
+        .into_par_iter()
+        .zip(split_by(&mut val, &starts))
+        .zip(&chunks)
+        .for_each(|(((_, idx), (_, val)), (_, ci, cv))| {
+            idx.copy_from_slice(ci);
+            val.copy_from_slice(cv);
+        });
     Csr {
         rows,
         cols,
