@@ -1141,17 +1141,15 @@ pub fn encode_glb(
     cell_quality: Option<&[CellQuality]>,
 ) -> Vec<u8> {
     let glb = glb_chunks(mesh, surface, cell_quality);
-    let length = glb_length(&glb);
-    assert!(
-        u32::try_from(length).is_ok(),
-        "the mesh is too large for a .glb ({length} bytes)"
-    );
+    if let Err(e) = fits_a_glb(&glb) {
+        panic!("{e}");
+    }
     glb.to_vec().expect("writing to a Vec cannot fail")
 }
 
 /// [`encode_glb`] into `w`: the same bytes, written from the document's two
 /// chunks without the whole file formed in memory first (at 10⁶ nodes a
-/// copy of 120 MB). A mesh too large for a `.glb` is an error here.
+/// copy of 90 MB). A mesh too large for a `.glb` is an error here.
 pub fn encode_glb_to(
     mesh: &Mesh,
     surface: &dyn Surface,
@@ -1159,13 +1157,7 @@ pub fn encode_glb_to(
     w: &mut dyn std::io::Write,
 ) -> std::io::Result<()> {
     let glb = glb_chunks(mesh, surface, cell_quality);
-    let length = glb_length(&glb);
-    if u32::try_from(length).is_err() {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            format!("the mesh is too large for a .glb ({length} bytes)"),
-        ));
-    }
+    fits_a_glb(&glb)?;
     glb.to_writer(w).map_err(|e| match e {
         ::gltf::Error::Io(e) => e,
         other => std::io::Error::other(other.to_string()),
@@ -1196,6 +1188,18 @@ fn glb_chunks(
 fn glb_length(glb: &::gltf::binary::Glb<'_>) -> usize {
     let chunk = |len: usize| 8 + len.div_ceil(4) * 4;
     12 + chunk(glb.json.len()) + glb.bin.as_ref().map_or(0, |b| chunk(b.len()))
+}
+
+/// Whether a `.glb` of these chunks can state its length (a u32).
+fn fits_a_glb(glb: &::gltf::binary::Glb<'_>) -> std::io::Result<()> {
+    let length = glb_length(glb);
+    if u32::try_from(length).is_err() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("the mesh is too large for a .glb ({length} bytes)"),
+        ));
+    }
+    Ok(())
 }
 
 /// The mesh as glTF JSON (`.gltf`) with the buffer embedded as a base64 data
