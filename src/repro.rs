@@ -86,14 +86,21 @@ pub fn protocol(lambda2: f64) -> Params {
     }
 }
 
-/// Runs the protocol on `mesh` for every row of `paper` (in parallel, one
-/// thread per row); the initial row is the mesh itself.
+/// Runs the protocol on `mesh` for every row of `paper` (one row a core at
+/// a time, see [`each_on_a_core`]); the initial row is the mesh itself.
+///
+/// The rows start in order of decreasing λ²: a larger λ² moves the nodes
+/// farther each iteration, so its CG solves need more iterations and its
+/// factor is refreshed more often (at 101 × 51, one thread: 0.83 s for
+/// 0.005 against 0.65 s for 0.0002), and the longest rows first keep both
+/// cores busy to the end.
 pub fn run_rows(mesh: &Mesh, paper: &[(Option<f64>, f64, f64)]) -> Result<Table, SolveError> {
     let start = std::time::Instant::now();
     let surface = Builtin::Corkscrew;
-    let rows = paper
-        .par_iter()
-        .map(|&(lambda2, paper_mean, paper_std)| {
+    let rows = each_on_a_core(
+        paper,
+        |&(lambda2, _, _)| lambda2.unwrap_or(0.0),
+        |&(lambda2, paper_mean, paper_std)| {
             let q = match lambda2 {
                 None => {
                     let xyz = solver::quality::positions(&surface, &mesh.uv);
@@ -119,12 +126,53 @@ pub fn run_rows(mesh: &Mesh, paper: &[(Option<f64>, f64, f64)]) -> Result<Table,
                 std: q.std_deviation_deg,
                 folded_cells: q.folded_cells,
             })
-        })
-        .collect::<Result<Vec<_>, SolveError>>()?;
+        },
+    )
+    .into_iter()
+    .collect::<Result<Vec<_>, SolveError>>()?;
     Ok(Table {
         rows,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+/// `run` of every item, on one thread a core, each thread taking the next
+/// item when it is done with one, the items of the largest `cost` first;
+/// the results in the items' order.
+///
+/// For independent sequential solves (a table's rows, a figure's cases).
+/// Not rayon's `par_iter`: a row solves on its own one-thread pool, and a
+/// rayon worker that waits for another pool steals more rows meanwhile, so
+/// every row of Table 1 ran at once (six solving threads on two cores).
+fn each_on_a_core<T: Sync, R: Send>(
+    items: &[T],
+    cost: impl Fn(&T) -> f64,
+    run: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let mut order: Vec<usize> = (0..items.len()).collect();
+    order.sort_by(|&a, &b| cost(&items[b]).total_cmp(&cost(&items[a])));
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut done: Vec<(usize, R)> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..cores.min(items.len()))
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(&i) = order.get(k) else { break mine };
+                        mine.push((i, run(&items[i])));
+                    }
+                })
+            })
+            .collect();
+        workers
+            .into_iter()
+            .flat_map(|w| w.join().unwrap_or_else(|e| std::panic::resume_unwind(e)))
+            .collect()
+    });
+    done.sort_by_key(|&(i, _)| i);
+    done.into_iter().map(|(_, r)| r).collect()
 }
 
 /// The Table 1 mesh: a uniform `nu × nv` quad grid of the corkscrew.
@@ -427,9 +475,11 @@ pub fn render_figures(
             cases.push(s);
         }
     }
-    let solved = cases
-        .par_iter()
-        .map(|s| {
+    // the cases in the order of the list (no cost known beforehand)
+    let solved = each_on_a_core(
+        &cases,
+        |_| 0.0,
+        |s| {
             let mesh = generate::GenerateSpec::parse(s.mesh)
                 .and_then(|g| g.generate(&s.surface.domain()))
                 .map_err(|e| e.to_string())?;
@@ -442,8 +492,10 @@ pub fn render_figures(
             )
             .map_err(|e| format!("figure {}: {e}", s.number))?;
             Ok((key(s), mesh, a.mesh))
-        })
-        .collect::<Result<Vec<_>, String>>()?;
+        },
+    )
+    .into_iter()
+    .collect::<Result<Vec<_>, String>>()?;
     specs
         .par_iter()
         .map(|s| {
