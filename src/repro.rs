@@ -149,12 +149,22 @@ fn each_on_a_core<T: Sync, R: Send>(
     cost: impl Fn(&T) -> f64,
     run: impl Fn(&T) -> R + Sync,
 ) -> Vec<R> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    each_on_threads(items, cores, cost, run)
+}
+
+/// [`each_on_a_core`] on `threads` threads.
+fn each_on_threads<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    cost: impl Fn(&T) -> f64,
+    run: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
     let mut order: Vec<usize> = (0..items.len()).collect();
     order.sort_by(|&a, &b| cost(&items[b]).total_cmp(&cost(&items[a])));
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let next = std::sync::atomic::AtomicUsize::new(0);
     let mut done: Vec<(usize, R)> = std::thread::scope(|scope| {
-        let workers: Vec<_> = (0..cores.min(items.len()))
+        let workers: Vec<_> = (0..threads.max(1).min(items.len()))
             .map(|_| {
                 scope.spawn(|| {
                     let mut mine = Vec::new();
@@ -562,6 +572,34 @@ mod tests {
         }
         assert!(t.rows.iter().all(|r| r.folded_cells == 0), "{:?}", t.rows);
         assert!(means[1] < means[0] && means[1] < means[2]);
+    }
+
+    /// Every item runs once and its result comes back in the items' place,
+    /// whatever the thread count; one thread runs them by decreasing cost,
+    /// the equal costs in the items' order.
+    #[test]
+    fn each_item_runs_once_the_costliest_first() {
+        use std::sync::Mutex;
+        let items: Vec<usize> = (0..23).collect();
+        let cost = |&i: &usize| ((i * 7) % 5) as f64;
+        for threads in [1, 2, 5, 40] {
+            let started = Mutex::new(Vec::new());
+            let results = each_on_threads(&items, threads, cost, |&i| {
+                started.lock().unwrap().push(i);
+                i * i
+            });
+            assert_eq!(results, items.iter().map(|i| i * i).collect::<Vec<_>>());
+            let mut started = started.into_inner().unwrap();
+            if threads == 1 {
+                let mut want = items.clone();
+                want.sort_by(|a, b| cost(b).total_cmp(&cost(a)));
+                assert_eq!(started, want);
+                assert_eq!(cost(&started[0]), 4.0);
+            }
+            started.sort();
+            assert_eq!(started, items, "{threads} threads");
+        }
+        assert!(each_on_threads(&[] as &[usize], 2, cost, |&i| i).is_empty());
     }
 
     #[test]
