@@ -192,15 +192,20 @@ impl Csr {
     /// C = A B (Gustavson's row-by-row product, rows in parallel).
     pub fn multiply(&self, b: &Csr) -> Csr {
         assert_eq!(self.cols, b.rows);
-        build_rows(self.rows, b.cols, |i, acc| {
-            let (ai, av) = self.row(i);
-            for (&k, &a) in ai.iter().zip(av) {
-                let (bi, bv) = b.row(k as usize);
-                for (&j, &bb) in bi.iter().zip(bv) {
-                    acc.add(j, a * bb);
+        build_rows(
+            self.rows,
+            b.cols,
+            || RowAcc::new(b.cols),
+            |i, acc| {
+                let (ai, av) = self.row(i);
+                for (&k, &a) in ai.iter().zip(av) {
+                    let (bi, bv) = b.row(k as usize);
+                    for (&j, &bb) in bi.iter().zip(bv) {
+                        acc.add(j, a * bb);
+                    }
                 }
-            }
-        })
+            },
+        )
     }
 
     /// The lower triangle in compressed columns, for a symmetric matrix: row i
@@ -243,16 +248,36 @@ fn split_by<'a, T>(mut v: &'a mut [T], at: &[usize]) -> Vec<(usize, &'a mut [T])
     pieces
 }
 
+/// Where the terms of one row of a sparse product are summed: each column's
+/// terms are added in the order they come, starting from +0 (so the same
+/// bits whichever accumulator sums them), and [`RowSum::finish`] hands the
+/// row's entries over in increasing column order and starts the next row.
+trait RowSum {
+    fn add(&mut self, j: u32, v: f64);
+    /// Appends the row's entries to `idx` and `val`; returns how many.
+    fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize;
+}
+
 /// A dense accumulator for one row of a sparse product: the columns touched
 /// in order of first touch, and each column's sum beside whether it is
 /// touched (one cache line for both: the Galerkin product at 10⁶ nodes,
-/// 242 → 223 ms, medians of 8, against two vectors).
+/// 242 → 223 ms, medians of 8, against two vectors). For rows of many
+/// terms in few columns.
 struct RowAcc {
     slot: Vec<(f64, bool)>,
     cols: Vec<u32>,
 }
 
 impl RowAcc {
+    fn new(cols: usize) -> Self {
+        RowAcc {
+            slot: vec![(0.0, false); cols],
+            cols: Vec::new(),
+        }
+    }
+}
+
+impl RowSum for RowAcc {
     #[inline]
     fn add(&mut self, j: u32, v: f64) {
         let s = &mut self.slot[j as usize];
@@ -262,46 +287,80 @@ impl RowAcc {
         }
         s.0 += v;
     }
+
+    fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
+        self.cols.sort_unstable();
+        for &j in &self.cols {
+            idx.push(j);
+            let s = &mut self.slot[j as usize];
+            val.push(s.0);
+            *s = (0.0, false);
+        }
+        let len = self.cols.len();
+        self.cols.clear();
+        len
+    }
+}
+
+/// The entries of one short row in order of first touch, found by a linear
+/// search: for rows of few terms (the prolongator's, one term per entry of
+/// A's row), where a dense accumulator as wide as the product costs a cache
+/// miss a term and a sort of its columns.
+#[derive(Default)]
+struct ShortRow(Vec<(u32, f64)>);
+
+impl RowSum for ShortRow {
+    #[inline]
+    fn add(&mut self, j: u32, v: f64) {
+        match self.0.iter_mut().find(|e| e.0 == j) {
+            Some(e) => e.1 += v,
+            None => self.0.push((j, 0.0 + v)),
+        }
+    }
+
+    fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
+        // few entries, nearly in order: an insertion sort
+        let e = &mut self.0;
+        for k in 1..e.len() {
+            let mut m = k;
+            while m > 0 && e[m - 1].0 > e[m].0 {
+                e.swap(m - 1, m);
+                m -= 1;
+            }
+        }
+        idx.extend(e.iter().map(|e| e.0));
+        val.extend(e.iter().map(|e| e.1));
+        let len = e.len();
+        e.clear();
+        len
+    }
 }
 
 /// A sparse matrix built row by row: `row(i, acc)` adds the terms of row i
 /// into `acc` (in an order that depends on i alone). Rows are built in
-/// parallel by fixed chunks, each with its own accumulator, then joined in
-/// order, so the result is the same for any number of threads; columns are
-/// sorted within each row.
-fn build_rows<F>(rows: usize, cols: usize, row: F) -> Csr
+/// parallel by fixed chunks, each with its own accumulator made by
+/// `make_acc`, then joined in order, so the result is the same for any
+/// number of threads; columns are sorted within each row.
+fn build_rows<A, F>(rows: usize, cols: usize, make_acc: impl Fn() -> A + Sync + Send, row: F) -> Csr
 where
-    F: Fn(usize, &mut RowAcc) + Sync,
+    A: RowSum,
+    F: Fn(usize, &mut A) + Sync,
 {
     let chunks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..rows.div_ceil(CHUNK))
         .into_par_iter()
-        // one accumulator a task, not a chunk: it is as wide as the product
-        // (at 10⁶ nodes the prolongator's is 1.8 MB, which was zeroed for
-        // each of 245 chunks), and every row leaves it zero again
-        .map_init(
-            || RowAcc {
-                slot: vec![(0.0, false); cols],
-                cols: Vec::new(),
-            },
-            |acc, c| {
-                let range = c * CHUNK..((c + 1) * CHUNK).min(rows);
-                let mut lens = Vec::with_capacity(range.len());
-                let (mut idx, mut val) = (Vec::new(), Vec::new());
-                for i in range {
-                    acc.cols.clear();
-                    row(i, acc);
-                    acc.cols.sort_unstable();
-                    for &j in &acc.cols {
-                        idx.push(j);
-                        let s = &mut acc.slot[j as usize];
-                        val.push(s.0);
-                        *s = (0.0, false);
-                    }
-                    lens.push(acc.cols.len());
-                }
-                (lens, idx, val)
-            },
-        )
+        // one accumulator a task, not a chunk: a dense one is as wide as the
+        // product (at 10⁶ nodes the Galerkin product's is 1.8 MB, which was
+        // zeroed for each of 245 chunks), and every row leaves it empty again
+        .map_init(make_acc, |acc, c| {
+            let range = c * CHUNK..((c + 1) * CHUNK).min(rows);
+            let mut lens = Vec::with_capacity(range.len());
+            let (mut idx, mut val) = (Vec::new(), Vec::new());
+            for i in range {
+                row(i, acc);
+                lens.push(acc.finish(&mut idx, &mut val));
+            }
+            (lens, idx, val)
+        })
         .collect();
     let mut ptr = Vec::with_capacity(rows + 1);
     ptr.push(0);
@@ -334,22 +393,87 @@ where
     }
 }
 
-/// The Galerkin product R A P, row by row without forming A P: row I sums
-/// R_Ii a_ij P_jJ over the fine rows i of R's row I.
+/// Row I of R A, a sparse vector over the fine unknowns: its entries in
+/// order of first touch, and where each one is in that list (`NONE` for
+/// the columns not touched).
+struct SparseRow {
+    at: Vec<u32>,
+    entries: Vec<(u32, f64)>,
+}
+
+impl SparseRow {
+    const NONE: u32 = u32::MAX;
+
+    fn new(cols: usize) -> Self {
+        SparseRow {
+            at: vec![Self::NONE; cols],
+            entries: Vec::new(),
+        }
+    }
+
+    #[inline]
+    fn add(&mut self, j: u32, v: f64) {
+        let k = &mut self.at[j as usize];
+        if *k == Self::NONE {
+            *k = self.entries.len() as u32;
+            self.entries.push((j, 0.0 + v));
+        } else {
+            self.entries[*k as usize].1 += v;
+        }
+    }
+}
+
+/// The two accumulators of a [`galerkin`] row: R A's, then R A P's.
+struct GalerkinAcc {
+    ra: SparseRow,
+    rap: RowAcc,
+}
+
+impl RowSum for GalerkinAcc {
+    fn add(&mut self, j: u32, v: f64) {
+        self.rap.add(j, v)
+    }
+
+    fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
+        self.rap.finish(idx, val)
+    }
+}
+
+/// The Galerkin product R A P, row by row without forming A P: row I of
+/// R A first, t_j = Σ_i R_Ii a_ij over the fine rows i of R's row I, then
+/// Σ_j t_j P_jJ. Each fine j is reached from several i of the aggregate's
+/// neighbourhood, so this reads P's row j once a coarse row instead of once
+/// an (i, j) pair: on the finest level at 10⁶ nodes (table surface),
+/// 2.5 × 10⁷ terms into R A and 1.3 × 10⁷ into R A P, against 6.9 × 10⁷
+/// into R A P, and 140 ms against 200 ms on 2 cores (3 runs each, side by
+/// side in one process).
 fn galerkin(r: &Csr, a: &Csr, p: &Csr) -> Csr {
-    build_rows(r.rows, p.cols, |ci, acc| {
-        let (ri, rv) = r.row(ci);
-        for (&i, &w) in ri.iter().zip(rv) {
-            let (ai, av) = a.row(i as usize);
-            for (&j, &v) in ai.iter().zip(av) {
-                let wv = w * v;
-                let (pi, pv) = p.row(j as usize);
-                for (&cj, &q) in pi.iter().zip(pv) {
-                    acc.add(cj, wv * q);
+    build_rows(
+        r.rows,
+        p.cols,
+        || GalerkinAcc {
+            ra: SparseRow::new(a.cols),
+            rap: RowAcc::new(p.cols),
+        },
+        |ci, acc| {
+            let (ri, rv) = r.row(ci);
+            for (&i, &w) in ri.iter().zip(rv) {
+                let (ai, av) = a.row(i as usize);
+                for (&j, &v) in ai.iter().zip(av) {
+                    acc.ra.add(j, w * v);
                 }
             }
-        }
-    })
+            let GalerkinAcc { ra, rap } = acc;
+            for &(j, t) in &ra.entries {
+                ra.at[j as usize] = SparseRow::NONE;
+                let (pi, pv) = p.row(j as usize);
+                for (&cj, &q) in pi.iter().zip(pv) {
+                    rap.add(cj, t * q);
+                }
+            }
+            ra.entries.clear();
+        },
+    )
 }
 
 /// Σ x_i y_i over fixed-size chunks added in order: the same result for any
@@ -581,7 +705,7 @@ fn prolongator(a: &Csr, agg: &[u32], count: usize, dinv: &[f64], rho: f64) -> Cs
     }
     let scale: Vec<f64> = size.iter().map(|&s| 1.0 / (s as f64).sqrt()).collect();
     let omega = 4.0 / (3.0 * rho);
-    build_rows(a.rows, count, |i, acc| {
+    build_rows(a.rows, count, ShortRow::default, |i, acc| {
         let (ai, av) = a.row(i);
         let w = omega * dinv[i];
         for (&j, &v) in ai.iter().zip(av) {
@@ -1103,6 +1227,24 @@ mod tests {
             ptr,
             idx,
             val,
+        }
+    }
+
+    /// The product row by row through R A agrees with the two sparse
+    /// products (R A) P to rounding, entry for entry.
+    #[test]
+    fn galerkin_product_agrees_with_two_sparse_products() {
+        let a = laplacian(40, 0.3);
+        let h = Hierarchy::build(&a, false).unwrap();
+        let (r, p) = (&h.levels[0].r, &h.levels[0].p);
+        let c = galerkin(r, &a, p);
+        let two = r.multiply(&a).multiply(p);
+        assert_eq!((c.rows, c.cols), (p.cols, p.cols));
+        assert_eq!(c.ptr, two.ptr);
+        assert_eq!(c.idx, two.idx);
+        let scale = two.val.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for (x, y) in c.val.iter().zip(&two.val) {
+            assert!((x - y).abs() <= 1e-13 * scale, "{x} against {y}");
         }
     }
 
