@@ -250,12 +250,12 @@ fn split_by<'a, T>(mut v: &'a mut [T], at: &[usize]) -> Vec<(usize, &'a mut [T])
     pieces
 }
 
-/// Where the terms of one row of a sparse product are summed: each column's
-/// terms are added in the order they come, starting from +0 (so the same
-/// bits whichever accumulator sums them), and [`RowSum::finish`] hands the
-/// row's entries over in increasing column order and starts the next row.
+/// Where the terms of one row of a sparse product are summed (each
+/// accumulator's `add` adds a column's terms in the order they come,
+/// starting from +0, so the same bits whichever accumulator sums them):
+/// [`RowSum::finish`] hands the row's entries over in increasing column
+/// order and starts the next row.
 trait RowSum {
-    fn add(&mut self, j: u32, v: f64);
     /// Appends the row's entries to `idx` and `val`; returns how many.
     fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize;
 }
@@ -279,7 +279,7 @@ impl RowAcc {
     }
 }
 
-impl RowSum for RowAcc {
+impl RowAcc {
     #[inline]
     fn add(&mut self, j: u32, v: f64) {
         let s = &mut self.slot[j as usize];
@@ -289,7 +289,9 @@ impl RowSum for RowAcc {
         }
         s.0 += v;
     }
+}
 
+impl RowSum for RowAcc {
     fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
         self.cols.sort_unstable();
         for &j in &self.cols {
@@ -311,7 +313,7 @@ impl RowSum for RowAcc {
 #[derive(Default)]
 struct ShortRow(Vec<(u32, f64)>);
 
-impl RowSum for ShortRow {
+impl ShortRow {
     #[inline]
     fn add(&mut self, j: u32, v: f64) {
         match self.0.iter_mut().find(|e| e.0 == j) {
@@ -319,7 +321,9 @@ impl RowSum for ShortRow {
             None => self.0.push((j, 0.0 + v)),
         }
     }
+}
 
+impl RowSum for ShortRow {
     fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
         // few entries, nearly in order: an insertion sort
         let e = &mut self.0;
@@ -432,10 +436,6 @@ struct GalerkinAcc {
 }
 
 impl RowSum for GalerkinAcc {
-    fn add(&mut self, j: u32, v: f64) {
-        self.rap.add(j, v)
-    }
-
     fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
         self.rap.finish(idx, val)
     }
@@ -676,55 +676,23 @@ fn lanczos_update(y: &[f64], s: &[f64], prev: &mut [f64], dinv: &[f64], c: [f64;
 }
 
 /// The largest eigenvalue of the symmetric tridiagonal matrix with diagonal
-/// `alpha` and off-diagonal `beta` (one shorter), by bisection on the Sturm
-/// count: the number of negative pivots of the LDLᵀ factorisation of T − x I
-/// is the number of eigenvalues below x. The interval starts at T's
-/// Gershgorin bounds and halves until it stops shrinking.
+/// `alpha` and off-diagonal `beta` (one shorter), from faer's self-adjoint
+/// eigenvalue solver (the matrix is as small as the Lanczos steps); NaN when
+/// an entry is not finite or the solver does not converge.
 fn tridiagonal_largest(alpha: &[f64], beta: &[f64]) -> f64 {
     debug_assert_eq!(beta.len() + 1, alpha.len());
-    let n = alpha.len();
-    let off = |i: usize| beta.get(i).map_or(0.0, |b| b.abs());
-    let radius = |i: usize| off(i) + if i > 0 { off(i - 1) } else { 0.0 };
-    let mut lo = (0..n)
-        .map(|i| alpha[i] - radius(i))
-        .fold(f64::INFINITY, f64::min);
-    let mut hi = (0..n)
-        .map(|i| alpha[i] + radius(i))
-        .fold(f64::NEG_INFINITY, f64::max);
-    if !(lo.is_finite() && hi.is_finite()) {
+    if !alpha.iter().chain(beta).all(|v| v.is_finite()) {
         return f64::NAN;
     }
-    let below = |x: f64| {
-        let mut count = 0;
-        let mut d = 1.0;
-        for i in 0..n {
-            let coupling = if i > 0 {
-                beta[i - 1] * beta[i - 1] / d
-            } else {
-                0.0
-            };
-            d = alpha[i] - x - coupling;
-            if d == 0.0 {
-                d = -f64::MIN_POSITIVE;
-            }
-            if d < 0.0 {
-                count += 1;
-            }
-        }
-        count
-    };
-    loop {
-        let mid = 0.5 * (lo + hi);
-        if !(lo < mid && mid < hi) {
-            return hi;
-        }
-        // all n below mid: the largest is below it
-        if below(mid) == n {
-            hi = mid;
-        } else {
-            lo = mid;
-        }
-    }
+    let t = faer::Mat::from_fn(alpha.len(), alpha.len(), |i, j| match i.abs_diff(j) {
+        0 => alpha[i],
+        1 => beta[i.min(j)],
+        _ => 0.0,
+    });
+    t.self_adjoint_eigenvalues(faer::Side::Lower)
+        .ok()
+        .and_then(|e| e.last().copied())
+        .unwrap_or(f64::NAN)
 }
 
 /// Aggregates of the strong-connection graph (see the module doc); returns
