@@ -161,10 +161,11 @@ fn jacobian<const K: usize>(vertices: &[[f64; 2]; K], dphi: &[[f64; 2]; K]) -> [
     jac
 }
 
-/// Integrates one element. `cur` are the element's current vertices (they
-/// place the quadrature points on the surface), `reference` the vertices of
-/// its reference element. If the reference element is degenerate at a point,
-/// the element's own vertices are used instead (documented fallback of the
+/// Integrates one element into `e` (its K and f, Eqs. 25–27; overwritten).
+/// `cur` are the element's current vertices (they place the quadrature
+/// points on the surface), `reference` the vertices of its reference
+/// element. If the reference element is degenerate at a point, the
+/// element's own vertices are used instead (documented fallback of the
 /// coarse-grained metric); if those are degenerate too, the cell is reported.
 #[inline]
 fn integrate<const K: usize, const P: usize>(
@@ -173,8 +174,9 @@ fn integrate<const K: usize, const P: usize>(
     reference: &[[f64; 2]; K],
     surface: &dyn Surface,
     p: &ElementParams,
-) -> Result<Element, AssemblyError> {
-    let mut e = Element::default();
+    e: &mut Element,
+) -> Result<(), AssemblyError> {
+    *e = Element::default();
     let quadratic_metric = p.metric.is_quadratic();
     let points = quadrature_points(rule, cur);
     // the driving term asks the surface for (F, G) alone (Eq. 14), all the
@@ -237,7 +239,7 @@ fn integrate<const K: usize, const P: usize>(
             e.k[m][n] = e.k[n][m];
         }
     }
-    Ok(e)
+    Ok(())
 }
 
 /// The element's quadrature points in (u, v): Σ_n φ_n(q) `cur[n]`.
@@ -298,16 +300,27 @@ const GAUSS2_DPHI: [[[f64; 4]; 2]; 4] = {
 /// compiler turns into paired (SIMD) arithmetic. Any other case, and a
 /// cell whose reference element is degenerate at a point (whose fallback
 /// and errors [`integrate`] handles), goes to [`integrate`].
+///
+/// The cell is its `nodes` in `uv` and `reference_uv`, read here, not arrays
+/// gathered by the caller: a gathered array is written a point (16 bytes)
+/// at a time and was read back four coordinates (32 bytes) at a time, a
+/// load that the two stores before it cannot forward to (measured: a
+/// quarter of the kernel's time on the Table 1 row went to such copies).
+/// Only the fallback, which takes the arrays by reference, gathers them.
 #[inline]
 fn integrate_quad_gauss2(
-    cur: &[[f64; 2]; 4],
-    reference: &[[f64; 2]; 4],
+    uv: &[[f64; 2]],
+    reference_uv: &[[f64; 2]],
+    nodes: &[usize; 4],
     surface: &dyn Surface,
     p: &ElementParams,
-) -> Result<Element, AssemblyError> {
+    e: &mut Element,
+) -> Result<(), AssemblyError> {
     if p.metric.is_quadratic() {
-        return integrate(&QUAD_GAUSS2, cur, reference, surface, p);
+        return integrate_gathered(&QUAD_GAUSS2, uv, reference_uv, nodes, surface, p, e);
     }
+    let cur: [[f64; 2]; 4] = nodes.map(|n| uv[n]);
+    let reference: [[f64; 2]; 4] = nodes.map(|n| reference_uv[n]);
     let dphi = &GAUSS2_DPHI;
     // J[i][a] at each point (jacobian's sums, node by node)
     let mut jac = [[[0.0; 4]; 2]; 2];
@@ -339,9 +352,9 @@ fn integrate_quad_gauss2(
         tensor[2][q] = w * (g11 * inv);
     }
     if !regular {
-        return integrate(&QUAD_GAUSS2, cur, reference, surface, p);
+        return integrate_gathered(&QUAD_GAUSS2, uv, reference_uv, nodes, surface, p, e);
     }
-    let mut e = Element::default();
+    *e = Element::default();
     // flux[n][c][q] = (A ∇φ_n)_c; K's upper triangle summed point by point
     let mut flux = [[[0.0; 4]; 2]; 4];
     for n in 0..4 {
@@ -363,7 +376,7 @@ fn integrate_quad_gauss2(
         }
     }
     if p.driving {
-        let fg = beltrami_at(surface, &quadrature_points(&QUAD_GAUSS2, cur))?;
+        let fg = beltrami_at(surface, &quadrature_points(&QUAD_GAUSS2, &cur))?;
         for q in 0..4 {
             let rule = &QUAD_GAUSS2[q];
             for m in 0..4 {
@@ -378,11 +391,28 @@ fn integrate_quad_gauss2(
             e.k[m][n] = e.k[n][m];
         }
     }
-    Ok(e)
+    Ok(())
 }
 
 fn gather<const K: usize>(uv: &[[f64; 2]], nodes: &[usize]) -> [[f64; 2]; K] {
     std::array::from_fn(|k| uv[nodes[k]])
+}
+
+/// [`integrate`] of the cell with `nodes` in `uv` and `reference`: the
+/// arrays gathered here, out of line (the quad kernel's fallback).
+#[cold]
+#[inline(never)]
+fn integrate_gathered<const P: usize>(
+    rule: &[Point<4>; P],
+    uv: &[[f64; 2]],
+    reference: &[[f64; 2]],
+    nodes: &[usize; 4],
+    surface: &dyn Surface,
+    p: &ElementParams,
+    e: &mut Element,
+) -> Result<(), AssemblyError> {
+    let (cur, refv) = (gather(uv, nodes), gather(reference, nodes));
+    integrate(rule, &cur, &refv, surface, p, e)
 }
 
 /// Nodes a task forms the rows of K's pattern for ([`Assembly::new`]).
@@ -599,20 +629,31 @@ impl Assembly {
         let assemble_cell = |ci: usize| -> Result<(), AssemblyError> {
             let cell = &cells[ci];
             let nodes = cell.nodes();
-            let e = match cell {
-                Cell::Quad(_) => {
-                    let (cur, refv) = (gather(uv, nodes), gather(reference, nodes));
-                    match this.quadrature {
-                        Quadrature::Gauss2 => integrate_quad_gauss2(&cur, &refv, surface, params),
-                        Quadrature::Gauss3 => integrate(&QUAD_GAUSS3, &cur, &refv, surface, params),
+            // written in place, not returned: a returned element (192 bytes in
+            // a Result) was copied through the stack twice a cell, in loads
+            // that the stores before them could not forward to
+            let mut e = Element::default();
+            match cell {
+                Cell::Quad(q) => match this.quadrature {
+                    Quadrature::Gauss2 => {
+                        integrate_quad_gauss2(uv, reference, q, surface, params, &mut e)
                     }
-                }
+                    Quadrature::Gauss3 => integrate(
+                        &QUAD_GAUSS3,
+                        &gather(uv, q),
+                        &gather(reference, q),
+                        surface,
+                        params,
+                        &mut e,
+                    ),
+                },
                 Cell::Tri(_) => integrate(
                     &TRI_RULE,
                     &gather(uv, nodes),
                     &gather(reference, nodes),
                     surface,
                     params,
+                    &mut e,
                 ),
             }
             .map_err(|e| with_cell(e, ci))?;
@@ -784,6 +825,18 @@ mod tests {
         Mesh::new(uv, cells)
     }
 
+    /// The element an integration writes, or its error (on a fresh element
+    /// full of NaN, so that every entry it leaves unwritten shows).
+    fn element(
+        integrate: impl FnOnce(&mut Element) -> Result<(), AssemblyError>,
+    ) -> Result<Element, AssemblyError> {
+        let mut e = Element {
+            k: [[f64::NAN; 4]; 4],
+            f: [[f64::NAN; 4]; 2],
+        };
+        integrate(&mut e).map(|()| e)
+    }
+
     fn params(metric: TargetMetric) -> ElementParams {
         ElementParams {
             metric,
@@ -872,8 +925,22 @@ mod tests {
                             driving,
                             quadrature: Quadrature::Gauss2,
                         };
-                        let general = integrate(&QUAD_GAUSS2, &cur, &reference, &surface, &p);
-                        let kernel = integrate_quad_gauss2(&cur, &reference, &surface, &p);
+                        let general =
+                            element(|e| integrate(&QUAD_GAUSS2, &cur, &reference, &surface, &p, e));
+                        // the cell's nodes in a longer node list, not in order
+                        let (uv, refs) = (
+                            [[9.0; 2], cur[2], cur[0], cur[3], cur[1]],
+                            [
+                                [9.0; 2],
+                                reference[2],
+                                reference[0],
+                                reference[3],
+                                reference[1],
+                            ],
+                        );
+                        let kernel = element(|e| {
+                            integrate_quad_gauss2(&uv, &refs, &[2, 4, 1, 3], &surface, &p, e)
+                        });
                         match (general, kernel) {
                             (Ok(a), Ok(b)) => assert_eq!(bits(&a), bits(&b), "{surface:?} {seed}"),
                             (a, b) => assert_eq!(a, b, "{surface:?} {seed}"),
@@ -889,13 +956,16 @@ mod tests {
         // the classic bilinear Laplacian element on a square: diagonal 2/3,
         // edge neighbours −1/6, opposite corner −1/3
         let sq = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]];
-        let e = integrate(
-            &QUAD_GAUSS2,
-            &sq,
-            &sq,
-            &Builtin::Plane,
-            &params(TargetMetric::Euclidean),
-        )
+        let e = element(|e| {
+            integrate(
+                &QUAD_GAUSS2,
+                &sq,
+                &sq,
+                &Builtin::Plane,
+                &params(TargetMetric::Euclidean),
+                e,
+            )
+        })
         .unwrap();
         let close = |a: f64, b: f64| assert!((a - b).abs() < 1e-14, "{a} vs {b}");
         close(e.k[0][0], 2.0 / 3.0);
@@ -911,13 +981,16 @@ mod tests {
     fn triangle_stiffness_is_cotangent_laplacian() {
         // right triangle (0,0), (1,0), (0,1): K = ½ [[2,−1,−1],[−1,1,0],[−1,0,1]]
         let t = [[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]];
-        let e = integrate(
-            &TRI_RULE,
-            &t,
-            &t,
-            &Builtin::Plane,
-            &params(TargetMetric::Euclidean),
-        )
+        let e = element(|e| {
+            integrate(
+                &TRI_RULE,
+                &t,
+                &t,
+                &Builtin::Plane,
+                &params(TargetMetric::Euclidean),
+                e,
+            )
+        })
         .unwrap();
         let want = [[1.0, -0.5, -0.5], [-0.5, 0.5, 0.0], [-0.5, 0.0, 0.5]];
         for m in 0..3 {
