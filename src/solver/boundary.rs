@@ -447,7 +447,7 @@ impl RowsPass<'_> {
         mut diag: Option<&mut [f64]>,
     ) -> (f64, Option<usize>) {
         let (asm, fixed, uv, warm) = (self.asm, self.fixed, self.uv, self.warm);
-        let mut out = block.iter_mut();
+        let mut out = block;
         let (mut bound, mut bad) = (0.0f64, None);
         let smoother = diag.is_some();
         for (local, ii) in rows.enumerate() {
@@ -456,32 +456,44 @@ impl RowsPass<'_> {
             let mut b = coords.map(|c| 0.0 - self.lambda2 * asm.driving(c, i));
             // (K_ff x₀)_ii, summed as a row of spmv
             let mut kx = [0.0; C];
-            let mut written = 0;
+            let len = self.ptr[ii + 1] - self.ptr[ii];
+            assert!(len <= out.len(), "reduced row {ii} changed");
+            let (row_out, rest) = std::mem::take(&mut out).split_at_mut(len);
+            out = rest;
             let (mut a_ii, mut row_abs) = (0.0, 0.0);
-            for (j, v) in asm.row(i) {
-                if fixed[j] {
-                    for k in 0..C {
-                        b[k] -= v * uv[j][coords[k]];
-                    }
-                } else {
-                    *out.next().expect("a reduced row as long as K's free part") = v;
-                    for k in 0..C {
-                        kx[k] += v * warm[j][coords[k]];
-                    }
-                    written += 1;
-                    if smoother {
-                        row_abs += v.abs();
-                        if j == i {
-                            a_ii = v;
-                        }
+            let mut free = |j: usize, v: f64, o: &mut f64| {
+                *o = v;
+                for k in 0..C {
+                    kx[k] += v * warm[j][coords[k]];
+                }
+                if smoother {
+                    row_abs += v.abs();
+                    if j == i {
+                        a_ii = v;
                     }
                 }
+            };
+            if asm.row_start[i + 1] - asm.row_start[i] == len {
+                // no fixed column (most rows): K's row is the reduced row
+                for ((j, v), o) in asm.row(i).zip(row_out) {
+                    free(j, v, o);
+                }
+            } else {
+                let mut row_out = row_out.iter_mut();
+                for (j, v) in asm.row(i) {
+                    if fixed[j] {
+                        for k in 0..C {
+                            b[k] -= v * uv[j][coords[k]];
+                        }
+                    } else {
+                        let o = row_out
+                            .next()
+                            .expect("a reduced row as long as K's free part");
+                        free(j, v, o);
+                    }
+                }
+                assert!(row_out.next().is_none(), "reduced row {ii} changed");
             }
-            assert_eq!(
-                written,
-                self.ptr[ii + 1] - self.ptr[ii],
-                "reduced row {ii} changed"
-            );
             for k in 0..C {
                 rhs[k][local] = b[k];
                 res[k][local] = b[k] - kx[k];
