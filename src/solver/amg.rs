@@ -21,6 +21,8 @@
 //!    smoother's estimate of ρ(D⁻¹A): the largest Ritz value of a few Lanczos
 //!    steps in the D inner product, with a safety factor, and never above the
 //!    Gershgorin bound (the bound itself for a `safe` hierarchy); R = Pᵀ.
+//!    On the finest level of a system that is K on a set of free nodes, the
+//!    estimate is K's, made once for all such systems ([`lanczos_estimate`]).
 //! 5. **Galerkin coarse operator** A_c = R A P (row by row through R A), down to
 //!    at most [`COARSE_SIZE`] unknowns, where a sparse Cholesky factor of A_c
 //!    (see [`super::linear`]) solves exactly.
@@ -234,6 +236,26 @@ impl Csr {
             },
             values,
         )
+    }
+}
+
+/// The rows of a symmetric matrix, as [`lanczos_estimate`] reads them: a
+/// [`Csr`], or K in the assembly's own storage.
+pub trait RowDot: Sync {
+    /// Rows (and columns).
+    fn rows(&self) -> usize;
+    /// Row i times x, its terms summed in column order.
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64;
+}
+
+impl RowDot for Csr {
+    fn rows(&self) -> usize {
+        self.rows
+    }
+
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        Csr::row_dot(self, i, x)
     }
 }
 
@@ -574,7 +596,11 @@ pub const RHO_SAFETY: f64 = 1.1;
 /// unstructured mesh) and escape the Krylov space.
 ///
 /// The Gershgorin bound comes back too, as the smoother's [`Smoother::bound`].
-fn jacobi_bound(a: &Csr, safe: bool) -> Result<Smoother, LinearError> {
+///
+/// `given` is a Lanczos estimate already made for a matrix of which `a` is
+/// a principal submatrix, after the symmetric scaling by D^{−1/2} (see
+/// [`lanczos_estimate`]): then no steps are taken on `a`.
+fn jacobi_bound(a: &Csr, safe: bool, given: Option<f64>) -> Result<Smoother, LinearError> {
     let (dinv, bound) = gershgorin(a)?;
     if safe {
         return Ok(Smoother {
@@ -583,13 +609,29 @@ fn jacobi_bound(a: &Csr, safe: bool) -> Result<Smoother, LinearError> {
             bound,
         });
     }
-    let estimate = lanczos_largest(a, &dinv, LANCZOS_STEPS);
+    let estimate = given.unwrap_or_else(|| lanczos_largest(a, &dinv, LANCZOS_STEPS));
     let rho = if estimate.is_finite() && estimate > 0.0 {
         (RHO_SAFETY * estimate).min(bound)
     } else {
         bound
     };
     Ok(Smoother { dinv, rho, bound })
+}
+
+/// The Lanczos estimate of ρ(D⁻¹M) that [`jacobi_bound`] makes
+/// ([`LANCZOS_STEPS`] steps, no safety factor), for a symmetric matrix `m`
+/// with `dinv` = 1/m_ii > 0; NaN if it fails.
+///
+/// It serves every principal submatrix A = M[S, S] as well. D_A^{−1/2} A
+/// D_A^{−1/2} is the principal submatrix on S of D^{−1/2} M D^{−1/2}, whose
+/// eigenvalues are those of D⁻¹M, so by Cauchy's interlacing theorem
+/// ρ(D_A⁻¹A) ≤ ρ(D⁻¹M): an estimate near ρ(D⁻¹M), made once, bounds the
+/// reduced systems of K on each coordinate's free nodes (which differ from K
+/// only in the rows and columns of their fixed nodes, so their ρ is nearly
+/// K's), and their setups take no steps of their own (see
+/// [`Hierarchy::build_with`]).
+pub fn lanczos_estimate(m: &impl RowDot, dinv: &[f64]) -> f64 {
+    lanczos_largest(m, dinv, LANCZOS_STEPS)
 }
 
 /// The largest Ritz value of `steps` Lanczos steps on D⁻¹A in the D inner
@@ -600,8 +642,8 @@ fn jacobi_bound(a: &Csr, safe: bool) -> Result<Smoother, LinearError> {
 /// one pass over the matrix) and [`lanczos_update`] (the next s and its
 /// D-norm, over the vectors). Sums go by the chunks of [`dot`], so the
 /// estimate is the same for any number of threads.
-fn lanczos_largest(a: &Csr, dinv: &[f64], steps: usize) -> f64 {
-    let n = a.rows;
+pub(super) fn lanczos_largest(a: &impl RowDot, dinv: &[f64], steps: usize) -> f64 {
+    let n = a.rows();
     let mut s: Vec<f64> = (0..n)
         .map(|i| 1.0 + ((i.wrapping_mul(7919) % 1009) as f64) / 1009.0)
         .collect();
@@ -637,7 +679,7 @@ fn lanczos_largest(a: &Csr, dinv: &[f64], steps: usize) -> f64 {
 
 /// One Lanczos pass over the matrix for [`lanczos_largest`]: y = D⁻¹A s,
 /// and sᵀAs summed by the chunks of [`dot`].
-fn lanczos_product(a: &Csr, s: &[f64], dinv: &[f64], y: &mut [f64]) -> f64 {
+fn lanczos_product(a: &impl RowDot, s: &[f64], dinv: &[f64], y: &mut [f64]) -> f64 {
     let sums: Vec<f64> = y
         .par_chunks_mut(CHUNK)
         .zip(s.par_chunks(CHUNK).zip(dinv.par_chunks(CHUNK)))
@@ -888,8 +930,22 @@ impl Hierarchy {
     /// `safe` takes the Gershgorin bound of ρ(D⁻¹A) instead of the
     /// Lanczos estimate (see [`Hierarchy::safe`]).
     pub fn build(a: &Csr, safe: bool) -> Result<Self, LinearError> {
+        Self::build_with(a, safe, || None)
+    }
+
+    /// [`Hierarchy::build`], with the finest level's estimate of ρ(D⁻¹A)
+    /// from `finest` when it gives one: the raw Lanczos estimate of a matrix
+    /// of which `a` is a principal submatrix (see [`lanczos_estimate`]).
+    /// `finest` is called beside the finest level's aggregation, so an
+    /// estimate it makes then costs no more time than `a`'s own.
+    pub fn build_with(
+        a: &Csr,
+        safe: bool,
+        finest: impl FnOnce() -> Option<f64> + Send,
+    ) -> Result<Self, LinearError> {
         let mut levels: Vec<Level> = vec![];
         let mut smoothers = vec![];
+        let mut finest = Some(finest);
         loop {
             let op = levels.last().map_or(a, |l| &l.coarse);
             if op.rows <= COARSE_SIZE || levels.len() + 1 >= MAX_LEVELS {
@@ -902,8 +958,11 @@ impl Hierarchy {
             // and a second Gershgorin pass took 214 ms, one after the other;
             // side by side, the bound from the first pass, 185 ms, with the
             // power iteration that the Lanczos steps replaced)
-            let ((agg, count), smoother) =
-                rayon::join(|| aggregate(op, theta), || jacobi_bound(op, safe));
+            let given = finest.take().filter(|_| !safe);
+            let ((agg, count), smoother) = rayon::join(
+                || aggregate(op, theta),
+                || jacobi_bound(op, safe, given.and_then(|f| f())),
+            );
             // coarsening stalled: solve this level directly (and a smoother
             // it then does not need decides nothing)
             if count * 10 > op.rows * 9 || count == 0 {
@@ -944,10 +1003,17 @@ impl Hierarchy {
     /// products R A P, the smoothers and the coarse factor for the new `a`
     /// (same pattern as at [`Hierarchy::build`]).
     pub fn refresh(&mut self, a: &Csr) -> Result<(), LinearError> {
+        self.refresh_with(a, None)
+    }
+
+    /// [`Hierarchy::refresh`], with the finest level's estimate `finest` as
+    /// in [`Hierarchy::build_with`].
+    pub fn refresh_with(&mut self, a: &Csr, finest: Option<f64>) -> Result<(), LinearError> {
         for l in 0..self.levels.len() {
             let (done, rest) = self.levels.split_at_mut(l);
             let op = done.last().map_or(a, |d| &d.coarse);
-            self.smoothers[l] = jacobi_bound(op, self.safe)?;
+            let given = if l == 0 { finest } else { None };
+            self.smoothers[l] = jacobi_bound(op, self.safe, given)?;
             let level = &mut rest[0];
             level.coarse = galerkin(&level.r, op, &level.p);
         }
@@ -1336,7 +1402,7 @@ mod tests {
                 RHO_SAFETY * estimate >= exact,
                 "{estimate} far below {exact}"
             );
-            let rho = jacobi_bound(&a, false).unwrap().rho;
+            let rho = jacobi_bound(&a, false, None).unwrap().rho;
             assert!(
                 rho >= exact && rho <= RHO_SAFETY * exact,
                 "{rho} against {exact}"

@@ -29,6 +29,7 @@ use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::amg::RowDot;
 use super::mesh::{Cell, Mesh};
 use super::metric::MetricError;
 use super::surface::{Surface, beltrami_of_jet, height_gradient};
@@ -450,6 +451,9 @@ pub struct Assembly {
     /// Cell ranges [start, end) of each colour; no two of a colour share a node.
     colours: Vec<Vec<(u32, u32)>>,
     quadrature: Quadrature,
+    /// How many times K was assembled: what is computed from K once and
+    /// kept (see [`Assembly::version`]) is known by it.
+    version: u64,
 }
 
 impl std::fmt::Debug for Assembly {
@@ -594,6 +598,7 @@ impl Assembly {
             slots,
             colours,
             quadrature,
+            version: 0,
         }
     }
 
@@ -620,6 +625,7 @@ impl Assembly {
         surface: &dyn Surface,
         params: &ElementParams,
     ) -> Result<(), AssemblyError> {
+        self.version += 1;
         if !params.driving {
             for r in &self.rhs {
                 r.par_iter().for_each(|a| a.store(0, Relaxed));
@@ -684,6 +690,27 @@ impl Assembly {
         Ok(())
     }
 
+    /// Which K this is: it changes with every [`Assembly::assemble`] (also
+    /// one that fails), so a value computed from K and kept with the version
+    /// it was computed for is current while the two agree.
+    pub fn version(&self) -> u64 {
+        self.version
+    }
+
+    /// 1/k_ii for every node, or None when a diagonal entry is not positive
+    /// and finite (then K is not positive definite on any set of free nodes
+    /// that holds the node).
+    pub fn inverse_diagonal(&self) -> Option<Vec<f64>> {
+        (0..self.row_start.len() - 1)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| {
+                let d = self.slot(i, i).map_or(0.0, |s| self.value(s));
+                (d.is_finite() && d > 0.0).then(|| 1.0 / d)
+            })
+            .collect()
+    }
+
     /// Row i of K: its entries' columns and values, in column order.
     #[inline]
     pub fn row(&self, i: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
@@ -724,6 +751,24 @@ impl Assembly {
                     .sum()
             })
             .collect()
+    }
+}
+
+/// K's rows for the Lanczos estimate of ρ(D⁻¹K) that every reduced system's
+/// multigrid setup can use (see [`super::amg::lanczos_estimate`]).
+impl RowDot for Assembly {
+    fn rows(&self) -> usize {
+        self.row_start.len() - 1
+    }
+
+    #[inline]
+    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
+        let r = self.row_start[i]..self.row_start[i + 1];
+        self.col[r.clone()]
+            .iter()
+            .zip(&self.values[r])
+            .map(|(&j, v)| f64::from_bits(v.load(Relaxed)) * x[j as usize])
+            .sum()
     }
 }
 

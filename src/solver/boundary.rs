@@ -202,6 +202,29 @@ pub struct Workspace {
     residual: Vec<f64>,
     multigrid: amg::Workspace,
     direct: DirectWork,
+    /// The Lanczos estimate of ρ(D⁻¹K) (NaN when it failed) for the K of an
+    /// [`Assembly::version`], made by the first setup that needs it: every
+    /// system whose matrix is K on its free nodes sets its finest smoother
+    /// up with it (see [`amg::lanczos_estimate`]). Kept across the systems
+    /// of a Picard iteration, not across iterations: K is new each one.
+    k_estimate: Option<(u64, f64)>,
+}
+
+/// The estimate of [`Workspace::k_estimate`] for the current K of `asm`,
+/// made if `cache` holds none for it; None when it failed.
+fn k_estimate(asm: &Assembly, cache: &mut Option<(u64, f64)>) -> Option<f64> {
+    let version = asm.version();
+    let estimate = match *cache {
+        Some((v, e)) if v == version => e,
+        _ => {
+            let e = asm
+                .inverse_diagonal()
+                .map_or(f64::NAN, |dinv| amg::lanczos_estimate(asm, &dinv));
+            *cache = Some((version, e));
+            e
+        }
+    };
+    (estimate.is_finite() && estimate > 0.0).then_some(estimate)
 }
 
 /// CG's residual, preconditioned residual, direction and K × direction on
@@ -896,6 +919,7 @@ impl ReducedSystem {
             residual,
             multigrid,
             direct,
+            k_estimate,
         } = ws;
         residual.resize(m * columns, 0.0);
         let refilled = self.refill(asm, fixed, lambda2, uv, out, residual);
@@ -910,7 +934,9 @@ impl ReducedSystem {
                 .for_each(|(ii, xi)| *xi = out[nodes[node_start[ii]]][c]);
         }
         if self.is_multigrid() {
-            self.solve_multigrid(x, start, multigrid, refilled.finest_bound, r0)?;
+            // K_ff is a principal submatrix of K when each unknown is one node
+            let k = matches!(self.refill, Refill::Rows).then_some((asm, k_estimate));
+            self.solve_multigrid(x, start, multigrid, refilled.finest_bound, r0, k)?;
         } else {
             self.solve_direct(x, r0, direct)?;
         }
@@ -1099,7 +1125,10 @@ impl ReducedSystem {
     }
 
     /// The multigrid path (see the type's doc for the upkeep rule).
-    /// `finest_bound` is what [`ReducedSystem::refill`] returned.
+    /// `finest_bound` is what [`ReducedSystem::refill`] returned. With `k`
+    /// (the assembly, when this system's matrix is a principal submatrix of
+    /// its K, and the workspace's [`Workspace::k_estimate`]), a setup takes
+    /// its finest smoother's estimate of ρ from K's.
     fn solve_multigrid(
         &mut self,
         x: &mut [f64],
@@ -1107,6 +1136,7 @@ impl ReducedSystem {
         ws: &mut amg::Workspace,
         mut finest_bound: Option<Result<f64, LinearError>>,
         mut r0: Option<&[f64]>,
+        mut k: Option<(&Assembly, &mut Option<(u64, f64)>)>,
     ) -> Result<(), LinearError> {
         let m = self.unknowns();
         let matrix = &self.matrix;
@@ -1131,11 +1161,20 @@ impl ReducedSystem {
             };
             match upkeep {
                 Upkeep::Rebuild => {
-                    *hierarchy = Some(Box::new(Hierarchy::build(matrix, *safe)?));
+                    // K's estimate beside the finest aggregation, if no
+                    // system has made it for this K yet
+                    let k = k.as_mut().map(|(asm, cache)| (*asm, &mut **cache));
+                    let finest = || k.and_then(|(asm, cache)| k_estimate(asm, cache));
+                    *hierarchy = Some(Box::new(Hierarchy::build_with(matrix, *safe, finest)?));
                     self.stats.multigrid_setups += 1;
                 }
                 Upkeep::Refresh => {
-                    hierarchy.as_mut().expect("built").refresh(matrix)?;
+                    let h = hierarchy.as_mut().expect("built");
+                    let finest = match &mut k {
+                        Some((asm, cache)) if !h.safe => k_estimate(asm, cache),
+                        _ => None,
+                    };
+                    h.refresh_with(matrix, finest)?;
                     self.stats.multigrid_refreshes += 1;
                 }
                 Upkeep::Keep => {}
@@ -1232,6 +1271,48 @@ mod tests {
     use super::super::{Quadrature, TargetMetric};
     use super::*;
 
+    /// The element parameters of the Euclidean target metric, with f.
+    fn euclidean() -> ElementParams {
+        ElementParams {
+            metric: TargetMetric::Euclidean,
+            c: 0.0,
+            driving: true,
+            quadrature: Quadrature::Gauss2,
+        }
+    }
+
+    /// The sliding boundary's constraints on `mesh`, and each coordinate's
+    /// reduced system (direct path) of `asm`.
+    fn sliding_systems(
+        asm: &Assembly,
+        mesh: &Mesh,
+        surface: Builtin,
+    ) -> (Constraints, Vec<ReducedSystem>) {
+        let topology = Topology::build(mesh).unwrap();
+        let constraints = Constraints::new(
+            BoundaryCondition::Sliding,
+            mesh,
+            &topology,
+            &surface.domain(),
+            surface.periodic(),
+        );
+        let systems = (0..2)
+            .map(|c| {
+                let (fixed, twin) = (&constraints.fixed[c], &constraints.twin[c]);
+                ReducedSystem::new(
+                    asm,
+                    fixed,
+                    twin,
+                    vec![c],
+                    faer::Par::Seq,
+                    LinearSolver::Direct,
+                )
+                .unwrap()
+            })
+            .collect();
+        (constraints, systems)
+    }
+
     /// Every reduced matrix, refilled by rows (a plain surface) or by summed
     /// slots (the cylinder's periodic seam), is K on its free nodes with a
     /// seam pair's rows and columns added, and its right-hand side is
@@ -1241,34 +1322,13 @@ mod tests {
         for surface in [Builtin::Table, Builtin::Cylinder] {
             let mesh = generate::structured(&surface.domain(), 7, 6).unwrap();
             let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
-            let p = ElementParams {
-                metric: TargetMetric::Euclidean,
-                c: 0.0,
-                driving: true,
-                quadrature: Quadrature::Gauss2,
-            };
+            let p = euclidean();
             asm.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &surface, &p)
                 .unwrap();
-            let topology = Topology::build(&mesh).unwrap();
-            let constraints = Constraints::new(
-                BoundaryCondition::Sliding,
-                &mesh,
-                &topology,
-                &surface.domain(),
-                surface.periodic(),
-            );
+            let (constraints, systems) = sliding_systems(&asm, &mesh, surface);
             let mut pairs = 0;
-            for c in 0..2 {
-                let (fixed, twin) = (&constraints.fixed[c], &constraints.twin[c]);
-                let mut sys = ReducedSystem::new(
-                    &asm,
-                    fixed,
-                    twin,
-                    vec![c],
-                    faer::Par::Seq,
-                    LinearSolver::Direct,
-                )
-                .unwrap();
+            for (c, mut sys) in systems.into_iter().enumerate() {
+                let fixed = &constraints.fixed[c];
                 pairs += sys.nodes.len() - sys.unknowns();
                 let lambda2 = 0.7;
                 // a warm start off the mesh's nodes, for the initial residual
@@ -1345,6 +1405,60 @@ mod tests {
                 "{surface:?}"
             );
         }
+    }
+
+    /// ρ(D⁻¹A) of each coordinate's reduced system (K on its free nodes)
+    /// is at most ρ(D⁻¹K) (Cauchy's interlacing), and K's estimate of
+    /// [`k_estimate`] times the safety factor bounds it, as the smoothers
+    /// set up from it need; the estimate is made once for each K.
+    #[test]
+    fn k_estimate_bounds_every_reduced_system() {
+        let surface = Builtin::Table;
+        let mesh = generate::structured(&surface.domain(), 41, 33).unwrap();
+        let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
+        let p = euclidean();
+        // positions off the grid (a smooth shear), so K is not a stencil
+        let uv: Vec<[f64; 2]> = mesh
+            .uv
+            .iter()
+            .map(|&[u, v]| [u + 0.05 * (3.0 * v).sin() * u * (1.0 - u), v])
+            .collect();
+        asm.assemble(&mesh.cells, &uv, &mesh.uv, &surface, &p)
+            .unwrap();
+        let mut cache = None;
+        let estimate = k_estimate(&asm, &mut cache).unwrap();
+        assert_eq!(cache, Some((asm.version(), estimate)));
+        let k_dinv = asm.inverse_diagonal().unwrap();
+        let k_rho = amg::lanczos_largest(&asm, &k_dinv, 300);
+        assert!(estimate <= k_rho * (1.0 + 1e-12), "{estimate} {k_rho}");
+        let (constraints, systems) = sliding_systems(&asm, &mesh, surface);
+        for (c, mut sys) in systems.into_iter().enumerate() {
+            let fixed = &constraints.fixed[c];
+            assert!(matches!(sys.refill, Refill::Rows));
+            let mut residual = vec![0.0; sys.unknowns()];
+            sys.refill(&asm, fixed, 0.7, &uv, &uv, &mut residual);
+            let a = &sys.matrix;
+            let dinv: Vec<f64> = a.diagonal().iter().map(|d| 1.0 / d).collect();
+            let rho = amg::lanczos_largest(a, &dinv, 300);
+            assert!(
+                rho <= k_rho * (1.0 + 1e-12),
+                "coordinate {c}: {rho} {k_rho}"
+            );
+            assert!(
+                rho <= amg::RHO_SAFETY * estimate,
+                "coordinate {c}: {rho} {estimate}"
+            );
+            // and near it: the smoother is not much looser than its own
+            assert!(estimate <= 1.05 * rho, "coordinate {c}: {rho} {estimate}");
+        }
+        // the same K: kept; a new one: made again
+        cache = Some((asm.version(), 1.25));
+        assert_eq!(k_estimate(&asm, &mut cache), Some(1.25));
+        asm.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &surface, &p)
+            .unwrap();
+        let again = k_estimate(&asm, &mut cache).unwrap();
+        assert_ne!(again, 1.25);
+        assert_eq!(cache, Some((asm.version(), again)));
     }
 
     /// The renewal rule: a cycle that paid a factorisation of 20 iterations
