@@ -1180,10 +1180,12 @@ impl ReducedSystem {
                 Upkeep::Keep => {}
             }
             let h = hierarchy.as_mut().expect("built");
-            // the refill's pass already wrote the diagonal of a kept hierarchy
-            match finest_bound.take() {
-                Some(bound) if upkeep == Upkeep::Keep => h.set_finest_bound(bound?),
-                _ => h.update_finest(matrix)?,
+            // the refill's pass already wrote the diagonal of a kept hierarchy;
+            // one set up or refreshed now has the current matrix's
+            match (upkeep, finest_bound.take()) {
+                (Upkeep::Keep, Some(bound)) => h.set_finest_bound(bound?),
+                (Upkeep::Keep, None) => h.update_finest(matrix)?,
+                _ => {}
             }
             let mut used = 0;
             let mut failure = None;
