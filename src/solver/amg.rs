@@ -618,7 +618,7 @@ fn jacobi_bound(a: &Csr, safe: bool, given: Option<f64>) -> Result<Smoother, Lin
     Ok(Smoother { dinv, rho, bound })
 }
 
-/// The Lanczos estimate of ρ(D⁻¹M) that [`jacobi_bound`] makes
+/// The Lanczos estimate of ρ(D⁻¹M) that the smoothers' setup makes
 /// ([`LANCZOS_STEPS`] steps, no safety factor), for a symmetric matrix `m`
 /// with `dinv` = 1/m_ii > 0; NaN if it fails.
 ///
