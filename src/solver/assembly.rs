@@ -745,11 +745,7 @@ impl Assembly {
     pub fn multiply(&self, x: &[f64]) -> Vec<f64> {
         (0..self.row_start.len() - 1)
             .into_par_iter()
-            .map(|i| {
-                (self.row_start[i]..self.row_start[i + 1])
-                    .map(|s| self.value(s) * x[self.col[s] as usize])
-                    .sum()
-            })
+            .map(|i| self.row_dot(i, x))
             .collect()
     }
 }
