@@ -20,7 +20,8 @@
 //! 4. **Smoothed prolongator** P = (I − ω D⁻¹A) P̂ with ω = 4/(3ρ), ρ the
 //!    smoother's estimate of ρ(D⁻¹A): the largest Ritz value of a few Lanczos
 //!    steps in the D inner product, with a safety factor, and never above the
-//!    Gershgorin bound (the bound itself for a `safe` hierarchy); R = Pᵀ.
+//!    Gershgorin bound; a `safe` hierarchy has D_ℓ1 = diag(Σ_j |a_ij|) for D
+//!    and ρ = 1, a true bound (the ℓ1 smoother of [`l1_into`]); R = Pᵀ.
 //!    On the finest level of a system that is K on a set of free nodes, the
 //!    estimate is K's, made once for all such systems ([`lanczos_estimate`]).
 //! 5. **Galerkin coarse operator** A_c = R A P (row by row through R A), down to
@@ -548,6 +549,39 @@ fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
     bound_verdict(rho, bad)
 }
 
+/// The ℓ1 smoother's diagonal (Baker, Falgout, Kolev & Yang, "Multigrid
+/// smoothers for ultraparallel computing", SIAM J. Sci. Comput. 33, 2011):
+/// 1/d_i with d_i = Σ_j |a_ij| into `dinv`, in one parallel pass, or the
+/// first row whose diagonal is not positive and finite (K is then not SPD).
+///
+/// Every row of D_ℓ1⁻¹A has Σ_j |a_ij| / d_i = 1, so by Gershgorin's
+/// theorem ρ(D_ℓ1⁻¹A) ≤ 1 for any matrix, with no estimate: the smoother of
+/// a `safe` hierarchy takes ρ = 1, and a Chebyshev smoother on [1/30, 1] is
+/// convergent. Unlike the global Gershgorin bound max_i d_i / a_ii, which a
+/// single badly shaped cell sets for every row, each row is damped by its
+/// own d_i / a_ii: near such a cell only.
+fn l1_into(a: &Csr, dinv: &mut [f64]) -> Result<(), LinearError> {
+    debug_assert_eq!(dinv.len(), a.rows);
+    let (_, bad) = dinv
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(c, ds)| {
+            for (k, di) in ds.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                let (idx, val) = a.row(i);
+                let d = idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p]);
+                let l1 = val.iter().map(|v| v.abs()).sum::<f64>();
+                if !(d.is_finite() && d > 0.0 && l1.is_finite()) {
+                    return (0.0, Some(i));
+                }
+                *di = 1.0 / l1;
+            }
+            (0.0, None)
+        })
+        .reduce(|| (0.0, None), merge_bounds);
+    bound_verdict(1.0, bad).map(|_| ())
+}
+
 /// Two parts of a Gershgorin pass, each (largest row bound, first row whose
 /// diagonal is not positive and finite), as one: the larger bound, the
 /// lower row. Associative, so a parallel reduction is deterministic.
@@ -591,9 +625,9 @@ pub const RHO_SAFETY: f64 = 1.1;
 /// which costs about two CG iterations in three (measured at 10⁶ nodes:
 /// 9 vs 7).
 ///
-/// With `safe`, the Gershgorin bound itself: a true upper bound, for meshes
-/// whose largest eigenvectors are local (a few badly shaped cells of an
-/// unstructured mesh) and escape the Krylov space.
+/// With `safe`, the ℓ1 smoother of [`l1_into`] instead: a true bound, for
+/// meshes whose largest eigenvectors are local (a few badly shaped cells of
+/// an unstructured mesh) and escape the Krylov space.
 ///
 /// The Gershgorin bound comes back too, as the smoother's [`Smoother::bound`].
 ///
@@ -601,14 +635,16 @@ pub const RHO_SAFETY: f64 = 1.1;
 /// a principal submatrix, after the symmetric scaling by D^{−1/2} (see
 /// [`lanczos_estimate`]): then no steps are taken on `a`.
 fn jacobi_bound(a: &Csr, safe: bool, given: Option<f64>) -> Result<Smoother, LinearError> {
-    let (dinv, bound) = gershgorin(a)?;
     if safe {
+        let mut dinv = vec![0.0; a.rows];
+        l1_into(a, &mut dinv)?;
         return Ok(Smoother {
             dinv,
-            rho: bound,
-            bound,
+            rho: 1.0,
+            bound: 1.0,
         });
     }
+    let (dinv, bound) = gershgorin(a)?;
     let estimate = given.unwrap_or_else(|| lanczos_largest(a, &dinv, LANCZOS_STEPS));
     let rho = if estimate.is_finite() && estimate > 0.0 {
         (RHO_SAFETY * estimate).min(bound)
@@ -909,9 +945,10 @@ pub struct Hierarchy {
     /// operator except the coarsest.
     smoothers: Vec<Smoother>,
     coarse: Cholesky,
-    /// Smoothers use the Gershgorin bound, a true upper bound of ρ(D⁻¹A),
-    /// rather than the sharper Lanczos estimate: then every smoother
-    /// is convergent and the V-cycle is SPD for any SPD matrix.
+    /// Smoothers are ℓ1-Jacobi ([`l1_into`]), with the true bound
+    /// ρ(D_ℓ1⁻¹A) ≤ 1, rather than Jacobi with the Lanczos estimate of
+    /// ρ(D⁻¹A): then every smoother is convergent and the V-cycle is SPD for
+    /// any SPD matrix. The prolongators are smoothed with D_ℓ1 as well.
     pub safe: bool,
 }
 
@@ -927,8 +964,8 @@ impl Hierarchy {
     /// Full setup for `a` (symmetric positive definite): strength,
     /// aggregation, prolongators, Galerkin products, coarse factor.
     ///
-    /// `safe` takes the Gershgorin bound of ρ(D⁻¹A) instead of the
-    /// Lanczos estimate (see [`Hierarchy::safe`]).
+    /// `safe` takes ℓ1 smoothers, with a true bound of their ρ, instead of
+    /// Jacobi with the Lanczos estimate (see [`Hierarchy::safe`]).
     pub fn build(a: &Csr, safe: bool) -> Result<Self, LinearError> {
         Self::build_with(a, safe, || None)
     }
@@ -1027,6 +1064,9 @@ impl Hierarchy {
     /// diagonal anew, and ρ scaled by the change of the Gershgorin bound.
     pub fn update_finest(&mut self, a: &Csr) -> Result<(), LinearError> {
         if let Some(s) = self.smoothers.first_mut() {
+            if self.safe {
+                return l1_into(a, &mut s.dinv);
+            }
             let bound = gershgorin_into(a, &mut s.dinv)?;
             self.set_finest_bound(bound);
         }
@@ -1036,8 +1076,12 @@ impl Hierarchy {
     /// The finest smoother's 1/a_ii, for a caller that writes the current
     /// matrix's in the pass that refills it (then
     /// [`Hierarchy::set_finest_bound`]; together they are
-    /// [`Hierarchy::update_finest`]). None without coarse levels.
+    /// [`Hierarchy::update_finest`]). None without coarse levels, and for a
+    /// `safe` hierarchy, whose ℓ1 smoother takes [`Hierarchy::update_finest`].
     pub fn finest_dinv_mut(&mut self) -> Option<&mut [f64]> {
+        if self.safe {
+            return None;
+        }
         self.smoothers.first_mut().map(|s| &mut s.dinv[..])
     }
 
@@ -1566,6 +1610,82 @@ mod tests {
         assert_eq!(on(1), t);
         assert_eq!(on(2), t);
         assert_eq!(on(3).transpose(), a);
+    }
+
+    /// The 5-point Laplacian of [`laplacian`] plus s v vᵀ, v = ±1 on `nodes`
+    /// (SPD still): rows whose off-diagonals of both signs far outweigh their
+    /// diagonal, as beside the badly shaped cells of a random mesh.
+    fn with_bad_rows(n: usize, nodes: &[usize], s: f64) -> Csr {
+        let a = laplacian(n, 1.0);
+        let mut rows: Vec<std::collections::BTreeMap<u32, f64>> = (0..a.rows)
+            .map(|i| {
+                let (idx, val) = a.row(i);
+                idx.iter().copied().zip(val.iter().copied()).collect()
+            })
+            .collect();
+        let sign = |k: usize| if k.is_multiple_of(2) { 1.0 } else { -1.0 };
+        for (p, &i) in nodes.iter().enumerate() {
+            for (q, &j) in nodes.iter().enumerate() {
+                *rows[i].entry(j as u32).or_insert(0.0) += s * sign(p) * sign(q);
+            }
+        }
+        let mut ptr = vec![0];
+        let (mut idx, mut val) = (vec![], vec![]);
+        for r in rows {
+            for (j, v) in r {
+                idx.push(j);
+                val.push(v);
+            }
+            ptr.push(idx.len());
+        }
+        Csr {
+            rows: a.rows,
+            cols: a.cols,
+            ptr,
+            idx,
+            val,
+        }
+    }
+
+    /// ρ(D_ℓ1⁻¹A) ≤ 1 with no estimate, where the global Gershgorin bound is
+    /// set by a few bad rows (a patch of 3 × 3 nodes); every other row keeps
+    /// the damping of a good one, and CG with the safe V-cycle converges.
+    #[test]
+    fn l1_smoother_is_bounded_and_damps_bad_rows_only() {
+        let n = 40;
+        let bad: Vec<usize> = (0..9).map(|k| (17 + k / 3) * n + 22 + k % 3).collect();
+        let a = with_bad_rows(n, &bad, 50.0);
+        let (dinv, global) = gershgorin(&a).unwrap();
+        assert!(global > 6.0, "{global}");
+        let mut l1 = vec![0.0; a.rows];
+        l1_into(&a, &mut l1).unwrap();
+        // 300 Lanczos steps on D_ℓ1⁻¹A converge to its ρ (from below)
+        let rho_l1 = lanczos_largest(&a, &l1, 300);
+        assert!(rho_l1 <= 1.0 + 1e-12 && rho_l1 > 0.9, "{rho_l1}");
+        // a row far from the bad ones: d_ℓ1 = 2 a_ii, as Gershgorin's bound of 2
+        let good = 5 * n + 5;
+        assert!((l1[good] * 2.0 - dinv[good]).abs() < 1e-15 * dinv[good]);
+        for &i in &bad {
+            assert!(l1[i] < dinv[i] / 6.0, "row {i}");
+        }
+        let solve = |h: &mut Hierarchy| {
+            let xs: Vec<f64> = (0..a.rows).map(|k| ((k * 37 % 101) as f64).sin()).collect();
+            let mut b = vec![0.0; a.rows];
+            a.spmv(&xs, &mut b);
+            let mut x = vec![0.0; a.rows];
+            let used = pcg_fresh(&a, h, &b, &mut x, 1e-10 * dot(&b, &b).sqrt(), 200).unwrap();
+            let err = xs
+                .iter()
+                .zip(&x)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-6, "error {err}");
+            used
+        };
+        let mut h = Hierarchy::build(&a, true).unwrap();
+        assert!(h.smoothers.iter().all(|s| s.rho == 1.0));
+        let used = solve(&mut h);
+        assert!(used <= 60, "{used} iterations");
     }
 
     #[test]
