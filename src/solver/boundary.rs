@@ -252,12 +252,17 @@ pub enum LinearSolver {
     /// meet near 3 × 10⁴ unknowns;
     /// below, the exact factor costs nothing extra.
     ///
-    /// Meshes with triangles stay on Cholesky at every size for now: on
-    /// random Delaunay meshes (corkscrew) the Jacobi smoother with the
-    /// estimated bound lets CG break down, and with the safe Gershgorin
-    /// bound CG needs 28 iterations a solve at 10⁵ nodes and 72 at 10⁶, where
-    /// the linear phase took 24 s an iteration against Cholesky's 11 s.
-    /// [`super::picard`] applies this rule, since it knows the cells.
+    /// Meshes with triangles follow the same rule (until the ℓ1 smoothers
+    /// of [`super::amg::Hierarchy::safe`] they stayed on Cholesky). On random
+    /// Delaunay meshes (corkscrew) the Jacobi smoother with the estimated
+    /// bound lets CG break down (the local modes of badly shaped cells escape
+    /// the Lanczos steps), and the solve is redone on a safe hierarchy.
+    /// Corkscrew `delaunay:N:1`, linear phase (and the setup, which holds the
+    /// direct path's symbolic analysis), direct / multigrid: 6 × 10⁴ nodes,
+    /// 5 iterations, 1.24 (0.26) / 0.97 (0.08) s; 10⁵, 5 iterations, 2.29
+    /// (0.50) / 1.46 (0.12) s; 10⁶, 3 iterations, 26.4 (8.4) / 22.7 (1.4) s,
+    /// with a peak of 2.1 / 1.2 GB. A system whose CG fails on the safe
+    /// hierarchy too falls back to the direct path.
     #[default]
     Auto,
     /// Always sparse Cholesky (with CG on a stale factor).
@@ -624,6 +629,12 @@ pub struct ReducedSystem {
     matrix: Csr,
     method: Method,
     rhs: Vec<f64>,
+    /// Parallelism of the direct path's factorisations (also for a system
+    /// that falls back to it from multigrid).
+    par: faer::Par,
+    /// Multigrid-preconditioned CG iterations allowed before a solve fails
+    /// ([`MG_MAX_ITERATIONS`]; fewer in tests of the fallback).
+    mg_max_iterations: usize,
     /// Counters for the report.
     pub stats: LinearStats,
 }
@@ -639,6 +650,47 @@ impl std::fmt::Debug for ReducedSystem {
         };
         d.finish()
     }
+}
+
+/// The direct path's method for `matrix`: the symbolic Cholesky factorisation
+/// of its pattern (done once), and where each entry of its lower triangle is.
+fn direct_method(matrix: &Csr, par: faer::Par) -> Result<Method, LinearError> {
+    let count = matrix.rows;
+    // K is symmetric: column jj of its lower triangle is row jj's
+    // entries at columns ≥ jj, already sorted
+    let mut col_ptr = vec![0];
+    let mut row_idx = vec![];
+    let mut lower = vec![];
+    for jj in 0..count {
+        for p in matrix.ptr[jj]..matrix.ptr[jj + 1] {
+            let ii = matrix.idx[p] as usize;
+            if ii >= jj {
+                row_idx.push(ii);
+                lower.push(p as u32);
+            }
+        }
+        col_ptr.push(row_idx.len());
+    }
+    let chol = Cholesky::analyse(
+        LowerPattern {
+            n: count,
+            col_ptr,
+            row_idx,
+        },
+        par,
+    )?;
+    // one CG iteration: a solve with L Lᵀ and a multiply by K_ff
+    let solve = 2.0 * chol.factor_nnz() as f64;
+    let refactor_cost = chol.factorisation_in_solves() * solve / (solve + matrix.nnz() as f64);
+    Ok(Method::Direct {
+        chol: Box::new(chol),
+        lower_values: vec![0.0; lower.len()],
+        lower,
+        usable_factor: false,
+        refactor_cost,
+        cycle_cost: 0.0,
+        cycle_solves: 0,
+    })
 }
 
 impl ReducedSystem {
@@ -709,42 +761,7 @@ impl ReducedSystem {
                 safe: false,
             }
         } else {
-            // K is symmetric: column jj of its lower triangle is row jj's
-            // entries at columns ≥ jj, already sorted
-            let mut col_ptr = vec![0];
-            let mut row_idx = vec![];
-            let mut lower = vec![];
-            for jj in 0..count {
-                for p in matrix.ptr[jj]..matrix.ptr[jj + 1] {
-                    let ii = matrix.idx[p] as usize;
-                    if ii >= jj {
-                        row_idx.push(ii);
-                        lower.push(p as u32);
-                    }
-                }
-                col_ptr.push(row_idx.len());
-            }
-            let chol = Cholesky::analyse(
-                LowerPattern {
-                    n: count,
-                    col_ptr,
-                    row_idx,
-                },
-                par,
-            )?;
-            // one CG iteration: a solve with L Lᵀ and a multiply by K_ff
-            let solve = 2.0 * chol.factor_nnz() as f64;
-            let refactor_cost =
-                chol.factorisation_in_solves() * solve / (solve + matrix.nnz() as f64);
-            Method::Direct {
-                chol: Box::new(chol),
-                lower_values: vec![0.0; lower.len()],
-                lower,
-                usable_factor: false,
-                refactor_cost,
-                cycle_cost: 0.0,
-                cycle_solves: 0,
-            }
+            direct_method(&matrix, par)?
         };
         Ok(Self {
             matrix,
@@ -754,6 +771,8 @@ impl ReducedSystem {
             nodes,
             refill,
             method,
+            par,
+            mg_max_iterations: MG_MAX_ITERATIONS,
             stats: LinearStats::default(),
         })
     }
@@ -936,7 +955,17 @@ impl ReducedSystem {
         if self.is_multigrid() {
             // K_ff is a principal submatrix of K when each unknown is one node
             let k = matches!(self.refill, Refill::Rows).then_some((asm, k_estimate));
-            self.solve_multigrid(x, start, multigrid, refilled.finest_bound, r0, k)?;
+            match self.solve_multigrid(x, start, multigrid, refilled.finest_bound, r0, k) {
+                // CG failed on the safe hierarchy too (it cannot break down
+                // in exact arithmetic, but may run out of iterations): the
+                // direct path solves any SPD system, for the rest of the run
+                Err(LinearError::NotConverged { .. } | LinearError::Breakdown { .. }) => {
+                    self.method = direct_method(&self.matrix, self.par)?;
+                    x.copy_from_slice(start);
+                    self.solve_direct(x, r0, direct)?;
+                }
+                other => other?,
+            }
         } else {
             self.solve_direct(x, r0, direct)?;
         }
@@ -1207,7 +1236,7 @@ impl ReducedSystem {
                     (b, r0),
                     &mut x[cols],
                     MG_RTOL * bnorm,
-                    MG_MAX_ITERATIONS,
+                    self.mg_max_iterations,
                 ) {
                     Ok(u) => {
                         used = used.max(u);
@@ -1290,6 +1319,15 @@ mod tests {
         mesh: &Mesh,
         surface: Builtin,
     ) -> (Constraints, Vec<ReducedSystem>) {
+        sliding_systems_with(asm, mesh, surface, LinearSolver::Direct)
+    }
+
+    fn sliding_systems_with(
+        asm: &Assembly,
+        mesh: &Mesh,
+        surface: Builtin,
+        solver: LinearSolver,
+    ) -> (Constraints, Vec<ReducedSystem>) {
         let topology = Topology::build(mesh).unwrap();
         let constraints = Constraints::new(
             BoundaryCondition::Sliding,
@@ -1301,15 +1339,7 @@ mod tests {
         let systems = (0..2)
             .map(|c| {
                 let (fixed, twin) = (&constraints.fixed[c], &constraints.twin[c]);
-                ReducedSystem::new(
-                    asm,
-                    fixed,
-                    twin,
-                    vec![c],
-                    faer::Par::Seq,
-                    LinearSolver::Direct,
-                )
-                .unwrap()
+                ReducedSystem::new(asm, fixed, twin, vec![c], faer::Par::Seq, solver).unwrap()
             })
             .collect();
         (constraints, systems)
@@ -1413,6 +1443,48 @@ mod tests {
     /// is at most ρ(D⁻¹K) (Cauchy's interlacing), and K's estimate of
     /// [`k_estimate`] times the safety factor bounds it, as the smoothers
     /// set up from it need; the estimate is made once for each K.
+    /// A multigrid system whose CG fails (here: allowed one iteration) falls
+    /// back to the direct path for good, and gives Cholesky's solution.
+    #[test]
+    fn failed_multigrid_solve_falls_back_to_cholesky() {
+        let surface = Builtin::Table;
+        let mesh = generate::structured(&surface.domain(), 41, 33).unwrap();
+        let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
+        asm.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &surface, &euclidean())
+            .unwrap();
+        let solve = |solver, max_iterations| {
+            let (constraints, mut systems) = sliding_systems_with(&asm, &mesh, surface, solver);
+            let mut out = mesh.uv.clone();
+            let mut ws = Workspace::default();
+            for sys in &mut systems {
+                sys.mg_max_iterations = max_iterations;
+                let fixed = &constraints.fixed[sys.coords[0]];
+                sys.solve(&asm, fixed, 0.7, &mesh.uv, &mut out, &mut ws)
+                    .unwrap();
+            }
+            (out, systems)
+        };
+        let (direct, _) = solve(LinearSolver::Direct, MG_MAX_ITERATIONS);
+        let (multigrid, systems) = solve(LinearSolver::Multigrid, MG_MAX_ITERATIONS);
+        let (fallen, fell) = solve(LinearSolver::Multigrid, 1);
+        let moved = |a: &[[f64; 2]], b: &[[f64; 2]]| {
+            a.iter()
+                .zip(b)
+                .map(|(p, q)| (p[0] - q[0]).abs().max((p[1] - q[1]).abs()))
+                .fold(0.0, f64::max)
+        };
+        assert!(direct != mesh.uv, "the driving term moves the nodes");
+        assert!(systems.iter().all(|s| s.is_multigrid()));
+        assert!(moved(&direct, &multigrid) < 1e-8);
+        for sys in &fell {
+            assert!(!sys.is_multigrid());
+            // the first setup, the safe retry, then one factorisation
+            assert_eq!(sys.stats.multigrid_setups, 2);
+            assert_eq!(sys.stats.factorisations, 1);
+        }
+        assert!(moved(&direct, &fallen) < 1e-12);
+    }
+
     #[test]
     fn k_estimate_bounds_every_reduced_system() {
         let surface = Builtin::Table;

@@ -42,7 +42,7 @@ use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
 use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem, Workspace};
-use super::mesh::{Cell, CellState, Mesh, Topology, cell_state};
+use super::mesh::{CellState, Mesh, Topology, cell_state};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
 use super::target_metric::{Seams, reference_positions};
@@ -311,13 +311,6 @@ impl<'a> Stepper<'a> {
         let seams = Seams::from_twins(&constraints.twin, &mesh.uv);
         topology.forget_edges();
         let asm = Assembly::new(mesh, params.quadrature);
-        // see LinearSolver::Auto: multigrid is chosen for quadrilateral meshes only
-        let solver = match solver {
-            LinearSolver::Auto if mesh.cells.iter().any(|c| matches!(c, Cell::Tri(_))) => {
-                LinearSolver::Direct
-            }
-            s => s,
-        };
         // one system for both coordinates when their Dirichlet sets agree
         let groups = if constraints.same_for_both() {
             vec![vec![0, 1]]
