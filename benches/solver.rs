@@ -1,8 +1,9 @@
 //! The phases of a Picard iteration, on structured quads (table surface) and
 //! random Delaunay triangles (corkscrew), with the default parameters
 //! (`Params::default()`: λ² = 0.002, coarse-grained metric, sliding boundary,
-//! 2 × 2 Gauss points) and the linear solver `auto` picks (multigrid CG for
-//! the quad meshes above 3 × 10⁴ unknowns, Cholesky otherwise).
+//! 2 × 2 Gauss points) and the linear solver `auto` picks (multigrid CG
+//! above 3 × 10⁴ unknowns, Cholesky below; before 0d9f4e8 triangle meshes
+//! stayed on Cholesky at every size, as in the figures of that time).
 //!
 //! `cargo bench --bench solver`; sizes and threads: see `common/mod.rs`
 //! (`BELTRAMI_BENCH_SIZES=1e4,1e5,1e6` adds the 10⁶-node meshes).
