@@ -1439,10 +1439,6 @@ mod tests {
         }
     }
 
-    /// ρ(D⁻¹A) of each coordinate's reduced system (K on its free nodes)
-    /// is at most ρ(D⁻¹K) (Cauchy's interlacing), and K's estimate of
-    /// [`k_estimate`] times the safety factor bounds it, as the smoothers
-    /// set up from it need; the estimate is made once for each K.
     /// A multigrid system whose CG fails (here: allowed one iteration) falls
     /// back to the direct path for good, and gives Cholesky's solution.
     #[test]
@@ -1485,6 +1481,10 @@ mod tests {
         assert!(moved(&direct, &fallen) < 1e-12);
     }
 
+    /// ρ(D⁻¹A) of each coordinate's reduced system (K on its free nodes)
+    /// is at most ρ(D⁻¹K) (Cauchy's interlacing), and K's estimate of
+    /// [`k_estimate`] times the safety factor bounds it, as the smoothers
+    /// set up from it need; the estimate is made once for each K.
     #[test]
     fn k_estimate_bounds_every_reduced_system() {
         let surface = Builtin::Table;
