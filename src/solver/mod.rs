@@ -14,6 +14,7 @@ pub mod generate;
 pub mod linear;
 pub mod mesh;
 pub mod metric;
+pub mod ordering;
 pub mod picard;
 pub mod quality;
 pub mod surface;
@@ -21,6 +22,8 @@ pub mod target_metric;
 mod trig;
 
 use serde::{Deserialize, Serialize};
+
+use assembly::AssemblyError;
 
 pub use assembly::Quadrature;
 pub use boundary::{BoundaryCondition, LinearSolver};
@@ -254,7 +257,16 @@ pub fn adapt_owned(
     progress: &mut dyn Progress,
 ) -> Result<Adapted, SolveError> {
     params.validate()?;
-    let (check, topology) = mesh.validate_with_topology(&surface.domain())?;
+    let (check, mut topology) = mesh.validate_with_topology(&surface.domain())?;
+    // a poorly numbered mesh is solved in a numbering with locality, and
+    // everything handed back (nodes, cells, per-cell quality, a cell named
+    // in an error) is in the caller's
+    let order = ordering::NodeOrder::of(&mesh);
+    if let Some(order) = &order {
+        drop(topology);
+        mesh = order.apply(mesh);
+        topology = mesh::Topology::build(&mesh)?;
+    }
     let threads = match parallelism {
         Parallelism::Sequential => 1,
         Parallelism::Threads(0) => std::thread::available_parallelism().map_or(1, |n| n.get()),
@@ -269,7 +281,7 @@ pub fn adapt_owned(
         .num_threads(threads)
         .build()
         .map_err(|e| SolveError::Threads(e.to_string()))?;
-    pool.install(|| {
+    let adapted = pool.install(|| {
         picard::run(
             picard::Validated {
                 mesh,
@@ -282,5 +294,27 @@ pub fn adapt_owned(
             solver,
             progress,
         )
-    })
+    });
+    let Some(order) = order else {
+        return adapted;
+    };
+    match adapted {
+        Ok(a) => Ok(Adapted {
+            mesh: order.restore_mesh(a.mesh),
+            xyz: order.restore_nodes(&a.xyz),
+            report: a.report,
+            cell_quality: order.restore_cells(&a.cell_quality),
+        }),
+        Err(SolveError::Assembly(e)) => Err(SolveError::Assembly(match e {
+            AssemblyError::Target { cell, source } => AssemblyError::Target {
+                cell: order.old_cell(cell),
+                source,
+            },
+            AssemblyError::Metric { cell, source } => AssemblyError::Metric {
+                cell: order.old_cell(cell),
+                source,
+            },
+        })),
+        Err(e) => Err(e),
+    }
 }
