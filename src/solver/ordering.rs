@@ -70,6 +70,14 @@ fn hilbert_index(order: u32, mut x: u32, mut y: u32) -> u64 {
     d
 }
 
+/// The cell's corners through `map`.
+fn relabel(cell: &Cell, map: impl Fn(usize) -> usize) -> Cell {
+    match *cell {
+        Cell::Tri(t) => Cell::Tri(t.map(&map)),
+        Cell::Quad(q) => Cell::Quad(q.map(&map)),
+    }
+}
+
 impl NodeOrder {
     /// The Hilbert renumbering of `mesh` when its numbering is poor (see
     /// [`SPAN_FACTOR`]), else None. The nodes go in the order of their
@@ -124,17 +132,9 @@ impl NodeOrder {
         let cells = self
             .old_cell
             .iter()
-            .map(|&c| self.relabel(&mesh.cells[c as usize], |i| self.new_node[i] as usize))
+            .map(|&c| relabel(&mesh.cells[c as usize], |i| self.new_node[i] as usize))
             .collect();
         Mesh::new(uv, cells)
-    }
-
-    /// The cell's corners through `map`.
-    fn relabel(&self, cell: &Cell, map: impl Fn(usize) -> usize) -> Cell {
-        match *cell {
-            Cell::Tri(t) => Cell::Tri(t.map(&map)),
-            Cell::Quad(q) => Cell::Quad(q.map(&map)),
-        }
     }
 
     /// Per-node values in the new numbering, back in the old one.
@@ -160,7 +160,7 @@ impl NodeOrder {
         }
         let mut cells = vec![Cell::Tri([0; 3]); mesh.cells.len()];
         for (k, c) in mesh.cells.iter().enumerate() {
-            cells[self.old_cell[k] as usize] = self.relabel(c, |i| old_node[i]);
+            cells[self.old_cell[k] as usize] = relabel(c, |i| old_node[i]);
         }
         Mesh::new(self.restore_nodes(&mesh.uv), cells)
     }
@@ -250,10 +250,7 @@ mod tests {
         let mut cells: Vec<Cell> = grid
             .cells
             .iter()
-            .map(|c| match *c {
-                Cell::Quad(q) => Cell::Quad(q.map(|i| shuffle[i])),
-                Cell::Tri(t) => Cell::Tri(t.map(|i| shuffle[i])),
-            })
+            .map(|c| relabel(c, |i| shuffle[i]))
             .collect();
         cells.reverse();
         let shuffled = Mesh::new(uv, cells);
