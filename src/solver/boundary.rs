@@ -253,16 +253,22 @@ pub enum LinearSolver {
     /// below, the exact factor costs nothing extra.
     ///
     /// Meshes with triangles follow the same rule (until the ℓ1 smoothers
-    /// of [`super::amg::Hierarchy::safe`] they stayed on Cholesky). On random
+    /// of [`super::amg::Hierarchy::safe`] they stayed on Cholesky), and
+    /// start on safe hierarchies ([`ReducedSystem::start_safe`]): on random
     /// Delaunay meshes (corkscrew) the Jacobi smoother with the estimated
-    /// bound lets CG break down (the local modes of badly shaped cells escape
-    /// the Lanczos steps), and the solve is redone on a safe hierarchy.
-    /// Corkscrew `delaunay:N:1`, linear phase (and the setup, which holds the
-    /// direct path's symbolic analysis), direct / multigrid: 6 × 10⁴ nodes,
-    /// 5 iterations, 1.24 (0.26) / 0.97 (0.08) s; 10⁵, 5 iterations, 2.29
-    /// (0.50) / 1.46 (0.12) s; 10⁶, 3 iterations, 26.4 (8.4) / 22.7 (1.4) s,
-    /// with a peak of 2.1 / 1.2 GB. A system whose CG fails on the safe
-    /// hierarchy too falls back to the direct path.
+    /// bound let CG break down (the local modes of badly shaped cells escape
+    /// the Lanczos steps) and the solve was redone. Corkscrew
+    /// `delaunay:N:1`, linear phase (and the setup, which holds the direct
+    /// path's symbolic analysis), direct / multigrid with the breakdown:
+    /// 6 × 10⁴ nodes, 5 iterations, 1.24 (0.26) / 0.97 (0.08) s; 10⁵, 5
+    /// iterations, 2.29 (0.50) / 1.46 (0.12) s; 10⁶, 3 iterations, 26.4
+    /// (8.4) / 22.7 (1.4) s, with a peak of 2.1 / 1.2 GB. Starting safe
+    /// (with the renumbering of [`super::ordering`]; `bench`, whole run):
+    /// 10⁵ nodes, 5 iterations, 1.25 s against 1.27 – 1.41 s; 10⁶, 3
+    /// iterations, 17.1 against 16.5 s but a peak of 1072 against 1193 MiB,
+    /// one setup a system instead of two. A system whose CG fails on the
+    /// safe hierarchy falls back to the direct path. [`super::picard`]
+    /// applies the safe start, since it knows the cells.
     #[default]
     Auto,
     /// Always sparse Cholesky (with CG on a stale factor).
@@ -793,6 +799,21 @@ impl ReducedSystem {
                 hierarchy.as_ref().map_or(0, |h| h.coarse_factor_nnz())
             }
         }
+    }
+
+    /// Sets this system's multigrid hierarchies up safe from the start
+    /// ([`super::amg::Hierarchy::safe`]: ℓ1 smoothers, no estimate) instead
+    /// of after a first CG breakdown; nothing on the direct path.
+    pub fn start_safe(&mut self) {
+        if let Method::Multigrid { safe, .. } = &mut self.method {
+            *safe = true;
+        }
+    }
+
+    /// Whether this system's multigrid hierarchies are safe (false on the
+    /// direct path).
+    pub fn is_safe(&self) -> bool {
+        matches!(self.method, Method::Multigrid { safe: true, .. })
     }
 
     /// Whether this system is solved by multigrid-preconditioned CG.

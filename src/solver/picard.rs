@@ -42,7 +42,7 @@ use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
 use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem, Workspace};
-use super::mesh::{CellState, Mesh, Topology, cell_state};
+use super::mesh::{Cell, CellState, Mesh, Topology, cell_state};
 use super::quality::{self, QualitySummary};
 use super::surface::Surface;
 use super::target_metric::{Seams, reference_positions};
@@ -331,6 +331,11 @@ impl<'a> Stepper<'a> {
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
+        // see LinearSolver::Auto: triangles start on the safe hierarchies
+        let mut systems = systems;
+        if mesh.cells.iter().any(|c| matches!(c, Cell::Tri(_))) {
+            systems.iter_mut().for_each(ReducedSystem::start_safe);
+        }
         let eparams = ElementParams {
             metric: params.metric,
             c: params.c,
@@ -808,8 +813,8 @@ mod tests {
     }
 
     /// On a random Delaunay mesh (cells of every shape) multigrid CG still
-    /// gives Cholesky's iterates: where the estimated smoother bounds let CG
-    /// break down, the solve is redone with the safe ones.
+    /// gives Cholesky's iterates, on the safe hierarchies that meshes with
+    /// triangles start on: one setup a system, no breakdown.
     #[test]
     fn multigrid_agrees_with_cholesky_on_delaunay_triangles() {
         let mesh = generate::delaunay(&Builtin::Corkscrew.domain(), 3000, 1).unwrap();
@@ -828,6 +833,17 @@ mod tests {
         let (direct, mg) = (run(LinearSolver::Direct), run(LinearSolver::Multigrid));
         let diff = max_moved(&direct.mesh.uv, &mg.mesh.uv);
         assert!(diff < 1e-8, "multigrid vs direct: {diff}");
+        let linear = mg.report.solver.linear;
+        assert_eq!(linear.factorisations, 0, "{linear:?}");
+        // triangles start safe, quads on the estimated bounds
+        let quads = generate::structured(&Builtin::Corkscrew.domain(), 40, 20).unwrap();
+        for (m, safe) in [(&mesh, true), (&quads, false)] {
+            let topology = Topology::build(m).unwrap();
+            let (surface, par) = (&Builtin::Corkscrew, faer::Par::Seq);
+            let s = Stepper::new(m, topology, surface, &p, par, LinearSolver::Multigrid).unwrap();
+            assert!(s.systems.iter().all(|sys| sys.is_multigrid()));
+            assert!(s.systems.iter().all(|sys| sys.is_safe() == safe));
+        }
     }
 
     /// A jittered plane grid with folded cells comes out unfolded and nearly
