@@ -525,6 +525,14 @@ fn gershgorin(a: &Csr) -> Result<(Vec<f64>, f64), LinearError> {
 /// Picard iteration's refreshed smoother reads the matrix once and allocates
 /// nothing.
 fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
+    diagonal_pass(a, dinv, false)
+}
+
+/// The pass of [`gershgorin_into`] and [`l1_into`]: for every row the scale
+/// s_i (a_ii, or Σ_j |a_ij| with `l1`) and 1/s_i into `dinv`; returns the
+/// bound max_i Σ_j |a_ij| / s_i, or names the first row whose diagonal is
+/// not positive and finite (or whose scale is not finite).
+fn diagonal_pass(a: &Csr, dinv: &mut [f64], l1: bool) -> Result<f64, LinearError> {
     debug_assert_eq!(dinv.len(), a.rows);
     // per chunk: the largest row bound, or the first row whose diagonal is
     // not positive and finite (the lowest such row over all chunks is named)
@@ -537,11 +545,13 @@ fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
                 let i = c * CHUNK + k;
                 let (idx, val) = a.row(i);
                 let d = idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p]);
-                if !(d.is_finite() && d > 0.0) {
+                let sum = val.iter().map(|v| v.abs()).sum::<f64>();
+                let scale = if l1 { sum } else { d };
+                if !(d.is_finite() && d > 0.0 && scale.is_finite()) {
                     return (rho, Some(i));
                 }
-                *di = 1.0 / d;
-                rho = rho.max(val.iter().map(|v| v.abs()).sum::<f64>() / d);
+                *di = 1.0 / scale;
+                rho = rho.max(sum / scale);
             }
             (rho, None)
         })
@@ -561,25 +571,7 @@ fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
 /// single badly shaped cell sets for every row, each row is damped by its
 /// own d_i / a_ii: near such a cell only.
 fn l1_into(a: &Csr, dinv: &mut [f64]) -> Result<(), LinearError> {
-    debug_assert_eq!(dinv.len(), a.rows);
-    let (_, bad) = dinv
-        .par_chunks_mut(CHUNK)
-        .enumerate()
-        .map(|(c, ds)| {
-            for (k, di) in ds.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let (idx, val) = a.row(i);
-                let d = idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p]);
-                let l1 = val.iter().map(|v| v.abs()).sum::<f64>();
-                if !(d.is_finite() && d > 0.0 && l1.is_finite()) {
-                    return (0.0, Some(i));
-                }
-                *di = 1.0 / l1;
-            }
-            (0.0, None)
-        })
-        .reduce(|| (0.0, None), merge_bounds);
-    bound_verdict(1.0, bad).map(|_| ())
+    diagonal_pass(a, dinv, true).map(|_| ())
 }
 
 /// Two parts of a Gershgorin pass, each (largest row bound, first row whose
