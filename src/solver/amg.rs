@@ -1271,8 +1271,19 @@ pub enum CgFailure {
     NotConverged { iterations: usize, residual: f64 },
 }
 
+/// When [`pcg`] stops: at ‖r‖ ≤ max(`absolute`, `forcing` ‖r₀‖), with r₀
+/// the residual of the start, or after `max_iterations` without a solution.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CgStop {
+    pub absolute: f64,
+    /// 0 for a solve to `absolute` alone; else the forcing term of an
+    /// inexact Picard step (see [`super::boundary::MG_FORCING`]).
+    pub forcing: f64,
+    pub max_iterations: usize,
+}
+
 /// Conjugate gradients on A x = b preconditioned by one V-cycle of `h`, from
-/// the warm start `x`, until ‖r‖ ≤ `target`. Returns the iterations used.
+/// the warm start `x`, until `stop` says. Returns the iterations used.
 /// `(b, r0)`: the right-hand side and, when the caller formed it in a pass of
 /// its own, the start's residual b − A x (else it is formed here).
 pub fn pcg(
@@ -1281,8 +1292,7 @@ pub fn pcg(
     ws: &mut Workspace,
     (b, r0): (&[f64], Option<&[f64]>),
     x: &mut [f64],
-    target: f64,
-    max_iterations: usize,
+    stop: CgStop,
 ) -> Result<usize, CgFailure> {
     ws.fit(&h.sizes());
     let Workspace { cg, levels } = ws;
@@ -1292,6 +1302,8 @@ pub fn pcg(
         None => residual(a, b, x, r),
     }
     let mut norm = dot(r, r).sqrt();
+    let target = stop.absolute.max(stop.forcing * norm);
+    let max_iterations = stop.max_iterations;
     if norm <= target {
         return Ok(0);
     }
@@ -1353,15 +1365,12 @@ mod tests {
         target: f64,
         max_iterations: usize,
     ) -> Result<usize, CgFailure> {
-        pcg(
-            a,
-            h,
-            &mut Workspace::default(),
-            (b, None),
-            x,
-            target,
+        let stop = CgStop {
+            absolute: target,
+            forcing: 0.0,
             max_iterations,
-        )
+        };
+        pcg(a, h, &mut Workspace::default(), (b, None), x, stop)
     }
 
     /// The 5-point Laplacian on an n × n interior grid (Dirichlet around),
@@ -1518,6 +1527,47 @@ mod tests {
         let target = 1e-10 * dot(&b, &b).sqrt();
         assert_eq!(pcg_fresh(&a, &mut h, &b, &mut x, target, 10), Ok(0));
         assert_eq!(x, xs);
+    }
+
+    /// With a forcing term CG stops at the first iteration whose residual is
+    /// within `forcing` of the start's, however small `absolute` is.
+    #[test]
+    fn forcing_term_ends_cg_at_its_fraction_of_the_start() {
+        let a = laplacian(60, 0.5);
+        let mut h = Hierarchy::build(&a, false).unwrap();
+        let xs: Vec<f64> = (0..3600).map(|k| ((k * 13 % 47) as f64).cos()).collect();
+        let mut b = vec![0.0; 3600];
+        a.spmv(&xs, &mut b);
+        let r0 = dot(&b, &b).sqrt();
+        let mut solve = |forcing: f64, max_iterations: usize| {
+            let mut x = vec![0.0; 3600];
+            let stop = CgStop {
+                absolute: 1e-14 * r0,
+                forcing,
+                max_iterations,
+            };
+            let used = pcg(
+                &a,
+                &mut h,
+                &mut Workspace::default(),
+                (&b, None),
+                &mut x,
+                stop,
+            );
+            let mut r = vec![0.0; 3600];
+            residual(&a, &b, &x, &mut r);
+            (used, dot(&r, &r).sqrt())
+        };
+        let (exact, _) = solve(0.0, 200);
+        let (used, norm) = solve(1e-4, 200);
+        let used = used.unwrap();
+        assert!(norm <= 1e-4 * r0 * (1.0 + 1e-9), "residual {norm} of {r0}");
+        assert!(used < exact.unwrap(), "{used} against {exact:?}");
+        // one iteration fewer does not reach it
+        assert!(matches!(
+            solve(1e-4, used - 1).0,
+            Err(CgFailure::NotConverged { .. })
+        ));
     }
 
     #[test]

@@ -171,7 +171,8 @@ pub const CG_RTOL: f64 = 1e-10;
 /// multigrid preconditioner of [`super::amg`], smaller ones by sparse
 /// Cholesky (see [`LinearSolver::Auto`] for the measurement behind it).
 pub const DIRECT_MAX_UNKNOWNS: usize = 30_000;
-/// Relative residual ‖r‖ ≤ MG_RTOL ‖b‖ ends multigrid-preconditioned CG.
+/// Relative residual ‖r‖ ≤ MG_RTOL ‖b‖ ends multigrid-preconditioned CG
+/// (as does the forcing term [`MG_FORCING`], whichever comes first).
 ///
 /// The solve need only be accurate relative to the Picard update: each
 /// iteration starts near the solution, so CG works on the update alone
@@ -184,6 +185,40 @@ pub const DIRECT_MAX_UNKNOWNS: usize = 30_000;
 /// that is already a fixed point has a residual at rounding level and takes
 /// no CG iteration at all.
 pub const MG_RTOL: f64 = 1e-10;
+/// Multigrid-preconditioned CG also ends once the residual has fallen to
+/// MG_FORCING times that of its start, the forcing term of an inexact Picard
+/// step (the inexact Newton methods of Dembo, Eisenstat & Steihaug 1982):
+/// ‖r‖ ≤ max(MG_RTOL ‖b‖, MG_FORCING ‖r₀‖).
+///
+/// CG starts from the extrapolated next iterate, so r₀ measures how far that
+/// guess is from this iteration's solution, and the error left in the new
+/// nodes is about 10⁻⁶ of the guess's own, a small part of the Picard step.
+/// Where the guess is good (structured quads: the residual of the start is
+/// 2000 MG_RTOL ‖b‖ or less at 10⁶ nodes on the table surface, from the input
+/// itself) MG_RTOL decides, as before. Where each step moves the nodes far
+/// (random Delaunay meshes: the start's residual is 5 × 10⁸ MG_RTOL ‖b‖
+/// every iteration, and 5 × 10⁹ in the first at 10⁶ nodes) the solve stops
+/// at a reduction of 10⁶ instead of 10⁹ or more. Measured on the corkscrew,
+/// `delaunay:100000:1`, 30 iterations (CG iterations in all; largest node
+/// distance from the Cholesky path's iterate, in median edge lengths h; final
+/// mean deviation):
+///
+/// | MG_FORCING | CG iterations | distance | mean deviation |
+/// |---|---|---|---|
+/// | 0 | 823 | 6.7e-6 h | 21.728913969° |
+/// | 1e-7 | 768 | 2.6e-5 h | 21.728913920° |
+/// | 1e-6 | 700 | 3.4e-4 h | 21.728919362° |
+/// | 1e-5 | 612 | 1.1e-3 h | 21.728897781° |
+/// | 1e-4 | 523 | 4.9e-3 h | 21.728839009° |
+///
+/// (the Cholesky path: 21.728914045°). At 10⁻⁶ the iterates stay within a
+/// few ten-thousandths of an edge of the exact solves' ones, and CG takes
+/// 15.6 instead of 24.3 iterations a solve over 5 iterations at 10⁵ nodes,
+/// 35.0 instead of 63.3 over 3 at 10⁶ (`beltrami bench --surface corkscrew
+/// --generate delaunay:N:1`). The direct path's CG, on a stale factor from a
+/// start as good as the quads' (about one iteration a solve on Table 1), has
+/// nothing to gain from it and keeps [`CG_RTOL`] alone.
+pub const MG_FORCING: f64 = 1e-6;
 /// Multigrid-preconditioned CG iterations allowed before a solve fails.
 pub const MG_MAX_ITERATIONS: usize = 200;
 
@@ -613,7 +648,7 @@ enum Upkeep {
 ///
 /// **Multigrid** (large systems): CG on the current K, warm-started the same
 /// way, preconditioned by one V-cycle of [`super::amg`], to
-/// [`MG_RTOL`]. The hierarchy is set up on the first solve and kept; when a
+/// [`MG_RTOL`] or the forcing term [`MG_FORCING`]. The hierarchy is set up on the first solve and kept; when a
 /// solve needs clearly more iterations than the first one after the last
 /// setup (more than baseline + max(2, baseline/2)), the next solve first
 /// refreshes the Galerkin products, and if that does not bring the count
@@ -1250,15 +1285,12 @@ impl ReducedSystem {
                     continue;
                 }
                 let r0 = residuals.map(|r| &r[cols.clone()]);
-                match amg::pcg(
-                    matrix,
-                    h,
-                    ws,
-                    (b, r0),
-                    &mut x[cols],
-                    MG_RTOL * bnorm,
-                    self.mg_max_iterations,
-                ) {
+                let stop = amg::CgStop {
+                    absolute: MG_RTOL * bnorm,
+                    forcing: MG_FORCING,
+                    max_iterations: self.mg_max_iterations,
+                };
+                match amg::pcg(matrix, h, ws, (b, r0), &mut x[cols], stop) {
                     Ok(u) => {
                         used = used.max(u);
                         self.stats.cg_solves += 1;

@@ -813,7 +813,7 @@ mod tests {
     }
 
     /// On a random Delaunay mesh (cells of every shape) multigrid CG still
-    /// gives Cholesky's iterates, on the safe hierarchies that meshes with
+    /// gives Cholesky's iterates (to the forcing term's accuracy), on the safe hierarchies that meshes with
     /// triangles start on: one setup a system, no breakdown.
     #[test]
     fn multigrid_agrees_with_cholesky_on_delaunay_triangles() {
@@ -831,8 +831,12 @@ mod tests {
             .unwrap()
         };
         let (direct, mg) = (run(LinearSolver::Direct), run(LinearSolver::Multigrid));
+        // to the accuracy of the forcing term (boundary::MG_FORCING): within
+        // 1e-5 of the mean spacing (the measured distance is 3.0e-7)
+        let d = Builtin::Corkscrew.domain();
+        let h = (d.width() * d.height() / mesh.uv.len() as f64).sqrt();
         let diff = max_moved(&direct.mesh.uv, &mg.mesh.uv);
-        assert!(diff < 1e-8, "multigrid vs direct: {diff}");
+        assert!(diff < 1e-5 * h, "multigrid vs direct: {diff}, spacing {h}");
         let linear = mg.report.solver.linear;
         assert_eq!(linear.factorisations, 0, "{linear:?}");
         // triangles start safe, quads on the estimated bounds
