@@ -418,8 +418,6 @@ fn integrate_gathered<const P: usize>(
 
 /// Nodes a task forms the rows of K's pattern for ([`Assembly::new`]).
 const PATTERN_BLOCK: usize = 4096;
-/// Stride of the per-cell slot table (room for a 4 × 4 element matrix).
-const SLOT_STRIDE: usize = 16;
 /// Colours at most; blocks that would need more are assembled one by one.
 const MAX_COLOURS: usize = 64;
 /// Colours of blocks at most, so that a colour has blocks for every thread
@@ -448,6 +446,10 @@ pub struct Assembly {
     /// f for both coordinates, one per node.
     rhs: [Vec<AtomicU64>; 2],
     slots: Vec<u32>,
+    /// Stride of `slots`: room for the largest element matrix of the mesh,
+    /// 9 when every cell is a triangle (2 × 10⁶ triangles at 10⁶ nodes: 72
+    /// MB, where room for a quadrilateral's 4 × 4 would take 128 MB), else 16.
+    slot_stride: usize,
     /// Cell ranges [start, end) of each colour; no two of a colour share a node.
     colours: Vec<Vec<(u32, u32)>>,
     quadrature: Quadrature,
@@ -549,9 +551,15 @@ impl Assembly {
             col.extend_from_slice(cols);
         }
         drop(blocks);
-        let mut slots = vec![u32::MAX; mesh.cells.len() * SLOT_STRIDE];
+        let slot_stride = mesh
+            .cells
+            .iter()
+            .map(|c| c.nodes().len().pow(2))
+            .max()
+            .unwrap_or(0);
+        let mut slots = vec![u32::MAX; mesh.cells.len() * slot_stride];
         slots
-            .par_chunks_mut(SLOT_STRIDE)
+            .par_chunks_mut(slot_stride.max(1))
             .zip(&mesh.cells)
             .for_each(|(s, c)| {
                 let nodes = c.nodes();
@@ -574,7 +582,7 @@ impl Assembly {
         for &(start, end) in colours.iter().flatten() {
             for ci in start as usize..end as usize {
                 let k = mesh.cells[ci].nodes().len();
-                for s in &mut slots[ci * SLOT_STRIDE..ci * SLOT_STRIDE + k * k] {
+                for s in &mut slots[ci * slot_stride..ci * slot_stride + k * k] {
                     if !std::mem::replace(&mut written[*s as usize], true) {
                         *s |= FIRST;
                     }
@@ -596,6 +604,7 @@ impl Assembly {
             row_start,
             col,
             slots,
+            slot_stride,
             colours,
             quadrature,
             version: 0,
@@ -664,7 +673,7 @@ impl Assembly {
             }
             .map_err(|e| with_cell(e, ci))?;
             let k = nodes.len();
-            let s = &this.slots[ci * SLOT_STRIDE..];
+            let s = &this.slots[ci * this.slot_stride..];
             for a in 0..k {
                 for b in 0..k {
                     let slot = s[a * k + b];
