@@ -191,8 +191,9 @@ pub const MG_RTOL: f64 = 1e-10;
 /// ‖r‖ ≤ max(MG_RTOL ‖b‖, MG_FORCING ‖r₀‖).
 ///
 /// CG starts from the extrapolated next iterate, so r₀ measures how far that
-/// guess is from this iteration's solution, and the error left in the new
-/// nodes is about 10⁻⁶ of the guess's own, a small part of the Picard step.
+/// guess is from this iteration's solution: the residual left in the new
+/// nodes is 10⁻⁶ of the guess's, and their error a small part of the
+/// Picard step.
 /// Where the guess is good (structured quads: the residual of the start is
 /// 2000 MG_RTOL ‖b‖ or less at 10⁶ nodes on the table surface, from the input
 /// itself) MG_RTOL decides, as before. Where each step moves the nodes far
@@ -647,12 +648,12 @@ enum Upkeep {
 /// residual is driven to [`CG_RTOL`] relative to the right-hand side.
 ///
 /// **Multigrid** (large systems): CG on the current K, warm-started the same
-/// way, preconditioned by one V-cycle of [`super::amg`], to
-/// [`MG_RTOL`] or the forcing term [`MG_FORCING`]. The hierarchy is set up on the first solve and kept; when a
-/// solve needs clearly more iterations than the first one after the last
-/// setup (more than baseline + max(2, baseline/2)), the next solve first
-/// refreshes the Galerkin products, and if that does not bring the count
-/// back, sets the hierarchy up anew. A solve that fails is retried once with
+/// way, preconditioned by one V-cycle of [`super::amg`], to [`MG_RTOL`] or
+/// the forcing term [`MG_FORCING`]. The hierarchy is set up on the first
+/// solve and kept; when a solve needs clearly more iterations than the
+/// first one after the last setup (more than baseline + max(2,
+/// baseline/2)), the next solve first refreshes the Galerkin products, and
+/// if that does not bring the count back, sets the hierarchy up anew. A solve that fails is retried once with
 /// a fresh hierarchy (with the safe smoother bounds of [`Hierarchy::safe`]
 /// after a breakdown, or when the failed one was fresh) before the error is
 /// returned; the safe bounds then stay for the rest of the run.

@@ -813,8 +813,9 @@ mod tests {
     }
 
     /// On a random Delaunay mesh (cells of every shape) multigrid CG still
-    /// gives Cholesky's iterates (to the forcing term's accuracy), on the safe hierarchies that meshes with
-    /// triangles start on: one setup a system, no breakdown.
+    /// gives Cholesky's iterates (to the forcing term's accuracy), on the
+    /// safe hierarchies that meshes with triangles start on: one setup a
+    /// system, no breakdown.
     #[test]
     fn multigrid_agrees_with_cholesky_on_delaunay_triangles() {
         let mesh = generate::delaunay(&Builtin::Corkscrew.domain(), 3000, 1).unwrap();
