@@ -1373,6 +1373,22 @@ mod tests {
         pcg(a, h, &mut Workspace::default(), (b, None), x, stop)
     }
 
+    /// CG to 1e-10 ‖b‖ from zero on A x = A x*, for a fixed x* of every
+    /// frequency: the iterations used and the largest error against x*.
+    fn solve_known(a: &Csr, h: &mut Hierarchy) -> (usize, f64) {
+        let xs: Vec<f64> = (0..a.rows).map(|k| ((k * 37 % 101) as f64).sin()).collect();
+        let mut b = vec![0.0; a.rows];
+        a.spmv(&xs, &mut b);
+        let mut x = vec![0.0; a.rows];
+        let used = pcg_fresh(a, h, &b, &mut x, 1e-10 * dot(&b, &b).sqrt(), 200).unwrap();
+        let err = xs
+            .iter()
+            .zip(&x)
+            .map(|(p, q)| (p - q).abs())
+            .fold(0.0, f64::max);
+        (used, err)
+    }
+
     /// The 5-point Laplacian on an n × n interior grid (Dirichlet around),
     /// with a smooth anisotropy `eps` in y.
     fn laplacian(n: usize, eps: f64) -> Csr {
@@ -1497,17 +1513,7 @@ mod tests {
             for eps in [1.0, 0.05] {
                 let a = laplacian(n, eps);
                 let mut h = Hierarchy::build(&a, false).unwrap();
-                let xs: Vec<f64> = (0..n * n).map(|k| ((k * 37 % 101) as f64).sin()).collect();
-                let mut b = vec![0.0; n * n];
-                a.spmv(&xs, &mut b);
-                let mut x = vec![0.0; n * n];
-                let target = 1e-10 * dot(&b, &b).sqrt();
-                let used = pcg_fresh(&a, &mut h, &b, &mut x, target, 200).unwrap();
-                let err = xs
-                    .iter()
-                    .zip(&x)
-                    .map(|(p, q)| (p - q).abs())
-                    .fold(0.0, f64::max);
+                let (used, err) = solve_known(&a, &mut h);
                 assert!(err < 1e-6, "n={n} eps={eps}: error {err}");
                 counts.push(used);
             }
@@ -1711,16 +1717,7 @@ mod tests {
             assert!(l1[i] < dinv[i] / 6.0, "row {i}");
         }
         let solve = |h: &mut Hierarchy| {
-            let xs: Vec<f64> = (0..a.rows).map(|k| ((k * 37 % 101) as f64).sin()).collect();
-            let mut b = vec![0.0; a.rows];
-            a.spmv(&xs, &mut b);
-            let mut x = vec![0.0; a.rows];
-            let used = pcg_fresh(&a, h, &b, &mut x, 1e-10 * dot(&b, &b).sqrt(), 200).unwrap();
-            let err = xs
-                .iter()
-                .zip(&x)
-                .map(|(p, q)| (p - q).abs())
-                .fold(0.0, f64::max);
+            let (used, err) = solve_known(&a, h);
             assert!(err < 1e-6, "error {err}");
             used
         };
