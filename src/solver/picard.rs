@@ -851,6 +851,52 @@ mod tests {
         }
     }
 
+    /// What the default path's multigrid costs above the direct path's
+    /// size, as counts (not times): each system's hierarchy is set up once
+    /// and kept, and CG stays within a few iterations a solve. Measured
+    /// (release, 2 threads): the table 201² over 8 iterations 74 CG
+    /// iterations in 16 solves (4.6 a solve, 6.6 on 81², 3.8 on 317²); the
+    /// corkscrew's `delaunay:40000:1` over 4 iterations 105 in 8 (13.1 a
+    /// solve, 10.3 at 5000 nodes, 16.5 at 10⁵). The bounds leave a third
+    /// more: a weaker smoother, prolongator or stop rule crosses them.
+    #[test]
+    fn default_multigrid_keeps_its_hierarchies_and_few_cg_iterations() {
+        let d = Builtin::Table.domain();
+        let table = (
+            generate::structured(&d, 201, 201).unwrap(),
+            Builtin::Table,
+            8,
+            6.2,
+        );
+        let d = Builtin::Corkscrew.domain();
+        let random = (
+            generate::delaunay(&d, 40_000, 1).unwrap(),
+            Builtin::Corkscrew,
+            4,
+            17.5,
+        );
+        for (mesh, surface, n, bound) in [table, random] {
+            let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, n);
+            let a = super::super::adapt_with_solver(
+                &mesh,
+                &surface,
+                &p,
+                Parallelism::Threads(2),
+                LinearSolver::Auto,
+                &mut NoProgress,
+            )
+            .unwrap();
+            let linear = a.report.solver.linear;
+            assert_eq!(a.report.iterations, n);
+            assert_eq!(linear.factorisations, 0, "{surface:?}: {linear:?}");
+            assert_eq!(linear.multigrid_setups, 2, "{surface:?}: {linear:?}");
+            assert_eq!(linear.multigrid_refreshes, 0, "{surface:?}: {linear:?}");
+            assert_eq!(linear.cg_solves, 2 * n, "{surface:?}: {linear:?}");
+            let per_solve = linear.cg_iterations as f64 / linear.cg_solves as f64;
+            assert!(per_solve <= bound, "{surface:?}: {per_solve} a solve");
+        }
+    }
+
     /// A jittered plane grid with folded cells comes out unfolded and nearly
     /// uniform (planar untangling, convex domain, fixed boundary).
     #[test]
