@@ -32,7 +32,10 @@
 //! smoother of degree [`CHEBYSHEV_DEGREE`] in D⁻¹A on [ρ/30, ρ] (pyamg's default
 //! interval) before and after the coarse correction. A polynomial in D⁻¹A times
 //! D⁻¹ is symmetric, so the cycle is a symmetric positive definite operator
-//! and a valid CG preconditioner. Every kernel (products, smoothing, transfer)
+//! and a valid CG preconditioner. On the finest level of a `safe` hierarchy
+//! the few rows that an off-diagonal outweighs (beside near-degenerate
+//! triangles) are relaxed in small blocks by an exact solve, the block ℓ1
+//! smoother of [`Blocks`], with the same bound. Every kernel (products, smoothing, transfer)
 //! computes each output row from its own inputs in a fixed order, and rayon
 //! only splits rows between threads: the result is bit-for-bit the same for
 //! any number of threads. Dot products are in [`dot`], summed by fixed chunks.
@@ -525,14 +528,6 @@ fn gershgorin(a: &Csr) -> Result<(Vec<f64>, f64), LinearError> {
 /// Picard iteration's refreshed smoother reads the matrix once and allocates
 /// nothing.
 fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
-    diagonal_pass(a, dinv, false)
-}
-
-/// The pass of [`gershgorin_into`] and [`l1_into`]: for every row the scale
-/// s_i (a_ii, or Σ_j |a_ij| with `l1`) and 1/s_i into `dinv`; returns the
-/// bound max_i Σ_j |a_ij| / s_i, or names the first row whose diagonal is
-/// not positive and finite (or whose scale is not finite).
-fn diagonal_pass(a: &Csr, dinv: &mut [f64], l1: bool) -> Result<f64, LinearError> {
     debug_assert_eq!(dinv.len(), a.rows);
     // per chunk: the largest row bound, or the first row whose diagonal is
     // not positive and finite (the lowest such row over all chunks is named)
@@ -546,12 +541,11 @@ fn diagonal_pass(a: &Csr, dinv: &mut [f64], l1: bool) -> Result<f64, LinearError
                 let (idx, val) = a.row(i);
                 let d = idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p]);
                 let sum = val.iter().map(|v| v.abs()).sum::<f64>();
-                let scale = if l1 { sum } else { d };
-                if !(d.is_finite() && d > 0.0 && scale.is_finite()) {
+                if !(d.is_finite() && d > 0.0) {
                     return (rho, Some(i));
                 }
-                *di = 1.0 / scale;
-                rho = rho.max(sum / scale);
+                *di = 1.0 / d;
+                rho = rho.max(sum / d);
             }
             (rho, None)
         })
@@ -570,8 +564,234 @@ fn diagonal_pass(a: &Csr, dinv: &mut [f64], l1: bool) -> Result<f64, LinearError
 /// convergent. Unlike the global Gershgorin bound max_i d_i / a_ii, which a
 /// single badly shaped cell sets for every row, each row is damped by its
 /// own d_i / a_ii: near such a cell only.
-fn l1_into(a: &Csr, dinv: &mut [f64]) -> Result<(), LinearError> {
-    diagonal_pass(a, dinv, true).map(|_| ())
+///
+/// Returns, in ascending order, the rows that an off-diagonal entry
+/// outweighs, max_{j≠i} |a_ij| > a_ii (see [`Blocks`]).
+fn l1_into(a: &Csr, dinv: &mut [f64]) -> Result<Vec<u32>, LinearError> {
+    debug_assert_eq!(dinv.len(), a.rows);
+    let parts: Vec<Result<Vec<u32>, usize>> = dinv
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(c, ds)| {
+            let mut flagged = vec![];
+            for (k, di) in ds.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                let (idx, val) = a.row(i);
+                let (mut d, mut sum, mut off) = (0.0, 0.0, 0.0f64);
+                for (&j, &v) in idx.iter().zip(val) {
+                    sum += v.abs();
+                    if j as usize == i {
+                        d = v;
+                    } else {
+                        off = off.max(v.abs());
+                    }
+                }
+                if !(d.is_finite() && d > 0.0 && sum.is_finite()) {
+                    return Err(i);
+                }
+                *di = 1.0 / sum;
+                if off > d {
+                    flagged.push(i as u32);
+                }
+            }
+            Ok(flagged)
+        })
+        .collect();
+    let mut flagged = vec![];
+    for part in parts {
+        match part {
+            Ok(rows) => flagged.extend(rows),
+            Err(pivot) => return Err(LinearError::NotPositiveDefinite { pivot }),
+        }
+    }
+    Ok(flagged)
+}
+
+/// Rows in one block of [`Blocks`] at most (the flagged row and its
+/// strongest neighbours).
+pub const BLOCK_MAX: usize = 16;
+
+/// The blocks of the block ℓ1 smoother on a safe hierarchy's finest level:
+/// small groups of rows that the ℓ1 smoother's point relaxation damps too
+/// much, relaxed together by an exact solve.
+///
+/// A near-degenerate reference triangle (an angle near π, as Delaunay meshes
+/// of random points have a few) puts an off-diagonal entry into K that
+/// outweighs the diagonal, max_{j≠i} |a_ij| > a_ii: there d_ℓ1 / a_ii is
+/// large, and the error that lives on the cell's nodes (its Rayleigh quotient
+/// xᵀAx / xᵀD_ℓ1x near 10⁻³) is neither smoothed away nor represented by the
+/// constants of an aggregate. CG then plateaus: the first solve of a
+/// corkscrew `delaunay:10⁶:1` mesh took 68 iterations, where the later ones
+/// take 17. Each such row (see [`l1_into`]) starts a block with its
+/// unassigned strong neighbours, |a_ij| ≥ θ √(a_ii a_jj) (θ of the
+/// aggregation), at most [`BLOCK_MAX`] rows, strongest first, in row order.
+///
+/// On a block b the smoother solves with M_bb = A_bb + diag(Σ_{j∉b} |a_ij|)
+/// (the block ℓ1 smoother of Baker, Falgout, Kolev & Yang 2011; a block of
+/// one row is the point one): M − A is the off-block part of A with its row
+/// sums of moduli on the diagonal, diagonally dominant and so positive
+/// semidefinite, hence A ≤ M and ρ(M⁻¹A) ≤ 1, the bound the point ℓ1
+/// smoother has; the V-cycle stays SPD with the same damping.
+#[derive(Clone, Debug, Default)]
+struct Blocks {
+    /// Block k has the rows `rows[start[k]..start[k + 1]]`, ascending.
+    start: Vec<usize>,
+    rows: Vec<u32>,
+    /// M_bb⁻¹ of block k, row-major, from `inverse[square[k]]`.
+    square: Vec<usize>,
+    inverse: Vec<f64>,
+}
+
+impl Blocks {
+    /// The blocks of `a` for its `flagged` rows (ascending, from
+    /// [`l1_into`]), with the strength threshold `theta`; an error names a
+    /// row whose block M_bb is not positive definite (then neither is A).
+    fn find(a: &Csr, flagged: &[u32], theta: f64) -> Result<Blocks, LinearError> {
+        let mut blocks = Blocks {
+            start: vec![0],
+            ..Blocks::default()
+        };
+        if flagged.is_empty() {
+            return Ok(blocks);
+        }
+        let diagonal = |i: usize| {
+            let (idx, val) = a.row(i);
+            idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p])
+        };
+        let mut taken = std::collections::HashSet::new();
+        let mut members: Vec<(f64, u32)> = vec![];
+        for &f in flagged {
+            if taken.contains(&f) {
+                continue;
+            }
+            let i = f as usize;
+            let dii = diagonal(i);
+            members.clear();
+            let (idx, val) = a.row(i);
+            for (&j, &v) in idx.iter().zip(val) {
+                if j == f || taken.contains(&j) {
+                    continue;
+                }
+                let scale = (dii * diagonal(j as usize)).abs().sqrt();
+                if v.abs() >= theta * scale {
+                    members.push((v.abs() / scale, j));
+                }
+            }
+            if members.is_empty() {
+                continue;
+            }
+            // strongest first, ties by row: deterministic
+            members.sort_by(|p, q| q.0.total_cmp(&p.0).then(p.1.cmp(&q.1)));
+            members.truncate(BLOCK_MAX - 1);
+            let first = blocks.rows.len();
+            blocks.rows.push(f);
+            blocks.rows.extend(members.iter().map(|m| m.1));
+            blocks.rows[first..].sort_unstable();
+            taken.extend(blocks.rows[first..].iter().copied());
+            blocks.start.push(blocks.rows.len());
+        }
+        blocks.square = Vec::with_capacity(blocks.start.len());
+        for k in 0..blocks.start.len() - 1 {
+            blocks.square.push(blocks.inverse.len());
+            let rows = &blocks.rows[blocks.start[k]..blocks.start[k + 1]];
+            let inverse = block_inverse(a, rows)?;
+            blocks.inverse.extend(inverse);
+        }
+        Ok(blocks)
+    }
+
+    /// Blocks, none without flagged rows.
+    fn len(&self) -> usize {
+        self.start.len().saturating_sub(1)
+    }
+
+    /// Rows in all blocks.
+    fn rows(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Turns the point ℓ1 step `out` += c2 D_ℓ1⁻¹ r on the block rows into
+    /// the block one, out_b += c2 M_bb⁻¹ r_b, with r = b − A x (r = b
+    /// without `x`): adds c2 (M_bb⁻¹ r_b − D_ℓ1⁻¹ r_b) on every block b.
+    /// The blocks are few (hundreds at 10⁶ nodes), so this runs after the
+    /// parallel pass, in order, on the rows of the blocks only.
+    fn correct(
+        &self,
+        a: &Csr,
+        dinv: &[f64],
+        b: &[f64],
+        x: Option<&[f64]>,
+        c2: f64,
+        out: &mut [f64],
+    ) {
+        let mut r = [0.0; BLOCK_MAX];
+        for k in 0..self.len() {
+            let rows = &self.rows[self.start[k]..self.start[k + 1]];
+            let m = rows.len();
+            for (rp, &i) in r.iter_mut().zip(rows) {
+                let i = i as usize;
+                *rp = b[i] - x.map_or(0.0, |x| a.row_dot(i, x));
+            }
+            let inverse = &self.inverse[self.square[k]..self.square[k] + m * m];
+            for (p, &i) in rows.iter().enumerate() {
+                let i = i as usize;
+                let solved: f64 = inverse[p * m..(p + 1) * m]
+                    .iter()
+                    .zip(&r[..m])
+                    .map(|(v, rq)| v * rq)
+                    .sum();
+                out[i] += c2 * (solved - dinv[i] * r[p]);
+            }
+        }
+    }
+}
+
+/// M_bb⁻¹ (row-major) for the block of `rows` (ascending) of `a`, with
+/// M_bb = A_bb + diag(Σ_{j∉b} |a_ij|) (see [`Blocks`]), from its Cholesky
+/// factor; an error names the block's row where a pivot is not positive.
+fn block_inverse(a: &Csr, rows: &[u32]) -> Result<Vec<f64>, LinearError> {
+    let m = rows.len();
+    let mut mb = vec![0.0; m * m];
+    for (p, &i) in rows.iter().enumerate() {
+        let (idx, val) = a.row(i as usize);
+        for (&j, &v) in idx.iter().zip(val) {
+            match rows.binary_search(&j) {
+                Ok(q) => mb[p * m + q] += v,
+                Err(_) => mb[p * m + p] += v.abs(),
+            }
+        }
+    }
+    // in place: the lower triangle becomes L with M_bb = L Lᵀ
+    for c in 0..m {
+        let pivot = mb[c * m + c] - (0..c).map(|k| mb[c * m + k].powi(2)).sum::<f64>();
+        if !(pivot.is_finite() && pivot > 0.0) {
+            return Err(LinearError::NotPositiveDefinite {
+                pivot: rows[c] as usize,
+            });
+        }
+        let l = pivot.sqrt();
+        mb[c * m + c] = l;
+        for r in c + 1..m {
+            let s = mb[r * m + c] - (0..c).map(|k| mb[r * m + k] * mb[c * m + k]).sum::<f64>();
+            mb[r * m + c] = s / l;
+        }
+    }
+    // column q of the inverse: L y = e_q, Lᵀ z = y
+    let mut inverse = vec![0.0; m * m];
+    let mut y = vec![0.0; m];
+    for q in 0..m {
+        for r in 0..m {
+            let e = if r == q { 1.0 } else { 0.0 };
+            y[r] = (e - (0..r).map(|k| mb[r * m + k] * y[k]).sum::<f64>()) / mb[r * m + r];
+        }
+        for r in (0..m).rev() {
+            y[r] = (y[r] - (r + 1..m).map(|k| mb[k * m + r] * y[k]).sum::<f64>()) / mb[r * m + r];
+        }
+        for r in 0..m {
+            inverse[r * m + q] = y[r];
+        }
+    }
+    Ok(inverse)
 }
 
 /// Two parts of a Gershgorin pass, each (largest row bound, first row whose
@@ -619,21 +839,33 @@ pub const RHO_SAFETY: f64 = 1.1;
 ///
 /// With `safe`, the ℓ1 smoother of [`l1_into`] instead: a true bound, for
 /// meshes whose largest eigenvectors are local (a few badly shaped cells of
-/// an unstructured mesh) and escape the Krylov space.
+/// an unstructured mesh) and escape the Krylov space; on the `finest`
+/// level, with the [`Blocks`] of the rows that an off-diagonal outweighs.
 ///
 /// The Gershgorin bound comes back too, as the smoother's [`Smoother::bound`].
 ///
 /// `given` is a Lanczos estimate already made for a matrix of which `a` is
 /// a principal submatrix, after the symmetric scaling by D^{−1/2} (see
 /// [`lanczos_estimate`]): then no steps are taken on `a`.
-fn jacobi_bound(a: &Csr, safe: bool, given: Option<f64>) -> Result<Smoother, LinearError> {
+fn jacobi_bound(
+    a: &Csr,
+    safe: bool,
+    given: Option<f64>,
+    finest: bool,
+) -> Result<Smoother, LinearError> {
     if safe {
         let mut dinv = vec![0.0; a.rows];
-        l1_into(a, &mut dinv)?;
+        let flagged = l1_into(a, &mut dinv)?;
+        let blocks = if finest {
+            Blocks::find(a, &flagged, STRENGTH_THETA)?
+        } else {
+            Blocks::default()
+        };
         return Ok(Smoother {
             dinv,
             rho: 1.0,
             bound: 1.0,
+            blocks,
         });
     }
     let (dinv, bound) = gershgorin(a)?;
@@ -643,7 +875,12 @@ fn jacobi_bound(a: &Csr, safe: bool, given: Option<f64>) -> Result<Smoother, Lin
     } else {
         bound
     };
-    Ok(Smoother { dinv, rho, bound })
+    Ok(Smoother {
+        dinv,
+        rho,
+        bound,
+        blocks: Blocks::default(),
+    })
 }
 
 /// The Lanczos estimate of ρ(D⁻¹M) that the smoothers' setup makes
@@ -924,10 +1161,14 @@ impl Workspace {
 
 /// Smoother data of one level's operator.
 struct Smoother {
+    /// 1/a_ii, or 1/d_ℓ1 on a safe hierarchy (on every row, the block rows
+    /// too: the prolongator's smoothing takes the point ℓ1 smoother).
     dinv: Vec<f64>,
     rho: f64,
     /// The Gershgorin bound when ρ was estimated.
     bound: f64,
+    /// Rows relaxed together (the finest level of a safe hierarchy only).
+    blocks: Blocks,
 }
 
 /// The multigrid hierarchy of one reduced system.
@@ -940,14 +1181,18 @@ pub struct Hierarchy {
     /// Smoothers are ℓ1-Jacobi ([`l1_into`]), with the true bound
     /// ρ(D_ℓ1⁻¹A) ≤ 1, rather than Jacobi with the Lanczos estimate of
     /// ρ(D⁻¹A): then every smoother is convergent and the V-cycle is SPD for
-    /// any SPD matrix. The prolongators are smoothed with D_ℓ1 as well.
+    /// any SPD matrix. The prolongators are smoothed with D_ℓ1 as well. The
+    /// finest smoother relaxes its flagged rows in [`Blocks`].
     pub safe: bool,
 }
 
 impl std::fmt::Debug for Hierarchy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let blocks = self.smoothers.first().map(|s| &s.blocks);
         f.debug_struct("Hierarchy")
             .field("sizes", &self.sizes())
+            .field("blocks", &blocks.map_or(0, Blocks::len))
+            .field("block_rows", &blocks.map_or(0, Blocks::rows))
             .finish()
     }
 }
@@ -990,7 +1235,7 @@ impl Hierarchy {
             let given = finest.take().filter(|_| !safe);
             let ((agg, count), smoother) = rayon::join(
                 || aggregate(op, theta),
-                || jacobi_bound(op, safe, given.and_then(|f| f())),
+                || jacobi_bound(op, safe, given.and_then(|f| f()), levels.is_empty()),
             );
             // coarsening stalled: solve this level directly (and a smoother
             // it then does not need decides nothing)
@@ -1042,7 +1287,7 @@ impl Hierarchy {
             let (done, rest) = self.levels.split_at_mut(l);
             let op = done.last().map_or(a, |d| &d.coarse);
             let given = if l == 0 { finest } else { None };
-            self.smoothers[l] = jacobi_bound(op, self.safe, given)?;
+            self.smoothers[l] = jacobi_bound(op, self.safe, given, l == 0)?;
             let level = &mut rest[0];
             level.coarse = galerkin(&level.r, op, &level.p);
         }
@@ -1053,11 +1298,15 @@ impl Hierarchy {
 
     /// Recomputes the finest smoother for the current matrix (cheap: one
     /// pass over a), so that only the coarse levels lag behind K: the
-    /// diagonal anew, and ρ scaled by the change of the Gershgorin bound.
+    /// diagonal anew, and ρ scaled by the change of the Gershgorin bound;
+    /// on a safe hierarchy the ℓ1 diagonal and the [`Blocks`] of the rows
+    /// flagged now.
     pub fn update_finest(&mut self, a: &Csr) -> Result<(), LinearError> {
         if let Some(s) = self.smoothers.first_mut() {
             if self.safe {
-                return l1_into(a, &mut s.dinv);
+                let flagged = l1_into(a, &mut s.dinv)?;
+                s.blocks = Blocks::find(a, &flagged, STRENGTH_THETA)?;
+                return Ok(());
             }
             let bound = gershgorin_into(a, &mut s.dinv)?;
             self.set_finest_bound(bound);
@@ -1191,6 +1440,7 @@ fn pre_smooth(a: &Csr, s: &Smoother, b: &[f64], x: &mut [f64], d: &mut [f64]) {
         .zip(b.par_iter().zip(s.dinv.par_iter()))
         .with_min_len(CHUNK)
         .for_each(|(xi, (bi, di))| *xi = c2 * di * bi);
+    s.blocks.correct(a, &s.dinv, b, None, c2, x);
     if CHEBYSHEV_DEGREE > 1 {
         d.copy_from_slice(x);
     }
@@ -1198,7 +1448,7 @@ fn pre_smooth(a: &Csr, s: &Smoother, b: &[f64], x: &mut [f64], d: &mut [f64]) {
     #[allow(clippy::reversed_empty_ranges)]
     for k in 1..CHEBYSHEV_DEGREE {
         let (c1, c2) = chebyshev_step(s, k, &mut rho_old);
-        smooth_step(a, &s.dinv, b, x, d, c1, c2);
+        smooth_step(a, s, b, x, d, c1, c2);
         add_into(x, d);
     }
 }
@@ -1212,7 +1462,7 @@ fn post_smooth(a: &Csr, s: &Smoother, b: &[f64], x: &mut [f64], d: &mut [f64], o
     #[allow(clippy::reversed_empty_ranges)]
     for k in 0..CHEBYSHEV_DEGREE - 1 {
         let (c1, c2) = chebyshev_step(s, k, &mut rho_old);
-        smooth_step(a, &s.dinv, b, x, d, c1, c2);
+        smooth_step(a, s, b, x, d, c1, c2);
         add_into(x, d);
     }
     let (c1, c2) = chebyshev_step(s, CHEBYSHEV_DEGREE - 1, &mut rho_old);
@@ -1225,6 +1475,7 @@ fn post_smooth(a: &Csr, s: &Smoother, b: &[f64], x: &mut [f64], d: &mut [f64], o
             *oi = x[i] + direction(a, dinv, b, x, i, d_i, c1, c2);
         }
     });
+    s.blocks.correct(a, dinv, b, Some(x), c2, out);
 }
 
 /// Row i of a Chebyshev step's new direction, c1 d_i + c2 (D⁻¹ (b − A x))_i,
@@ -1245,13 +1496,16 @@ fn direction(
     if c1 == 0.0 { c2 * r } else { c1 * d_i + c2 * r }
 }
 
-/// d = c1 d + c2 D⁻¹ (b − A x), one pass over A.
-fn smooth_step(a: &Csr, dinv: &[f64], b: &[f64], x: &[f64], d: &mut [f64], c1: f64, c2: f64) {
+/// d = c1 d + c2 M⁻¹ (b − A x), one pass over A (M = D, or D_ℓ1 with its
+/// blocks).
+fn smooth_step(a: &Csr, s: &Smoother, b: &[f64], x: &[f64], d: &mut [f64], c1: f64, c2: f64) {
+    let dinv = &s.dinv;
     d.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ds)| {
         for (k, di) in ds.iter_mut().enumerate() {
             *di = direction(a, dinv, b, x, c * CHUNK + k, *di, c1, c2);
         }
     });
+    s.blocks.correct(a, dinv, b, Some(x), c2, d);
 }
 
 /// x += d.
@@ -1463,7 +1717,7 @@ mod tests {
                 RHO_SAFETY * estimate >= exact,
                 "{estimate} far below {exact}"
             );
-            let rho = jacobi_bound(&a, false, None).unwrap().rho;
+            let rho = jacobi_bound(&a, false, None, true).unwrap().rho;
             assert!(
                 rho >= exact && rho <= RHO_SAFETY * exact,
                 "{rho} against {exact}"
@@ -1660,10 +1914,9 @@ mod tests {
         assert_eq!(on(3).transpose(), a);
     }
 
-    /// The 5-point Laplacian of [`laplacian`] plus s v vᵀ, v = ±1 on `nodes`
-    /// (SPD still): rows whose off-diagonals of both signs far outweigh their
-    /// diagonal, as beside the badly shaped cells of a random mesh.
-    fn with_bad_rows(n: usize, nodes: &[usize], s: f64) -> Csr {
+    /// The 5-point Laplacian of [`laplacian`] (n × n) plus s u uᵀ for each
+    /// (nodes, u) of `terms`, u given on its nodes: SPD still.
+    fn laplacian_plus_rank_ones(n: usize, terms: &[(Vec<usize>, Vec<f64>)], s: f64) -> Csr {
         let a = laplacian(n, 1.0);
         let mut rows: Vec<std::collections::BTreeMap<u32, f64>> = (0..a.rows)
             .map(|i| {
@@ -1671,10 +1924,11 @@ mod tests {
                 idx.iter().copied().zip(val.iter().copied()).collect()
             })
             .collect();
-        let sign = |k: usize| if k.is_multiple_of(2) { 1.0 } else { -1.0 };
-        for (p, &i) in nodes.iter().enumerate() {
-            for (q, &j) in nodes.iter().enumerate() {
-                *rows[i].entry(j as u32).or_insert(0.0) += s * sign(p) * sign(q);
+        for (nodes, u) in terms {
+            for (&i, up) in nodes.iter().zip(u) {
+                for (&j, uq) in nodes.iter().zip(u) {
+                    *rows[i].entry(j as u32).or_insert(0.0) += s * up * uq;
+                }
             }
         }
         let mut ptr = vec![0];
@@ -1693,6 +1947,16 @@ mod tests {
             idx,
             val,
         }
+    }
+
+    /// The 5-point Laplacian of [`laplacian`] plus s v vᵀ, v = ±1 on `nodes`
+    /// (SPD still): rows whose off-diagonals of both signs far outweigh their
+    /// diagonal, as beside the badly shaped cells of a random mesh.
+    fn with_bad_rows(n: usize, nodes: &[usize], s: f64) -> Csr {
+        let signs = (0..nodes.len())
+            .map(|k| if k.is_multiple_of(2) { 1.0 } else { -1.0 })
+            .collect();
+        laplacian_plus_rank_ones(n, &[(nodes.to_vec(), signs)], s)
     }
 
     /// ρ(D_ℓ1⁻¹A) ≤ 1 with no estimate, where the global Gershgorin bound is
@@ -1725,6 +1989,116 @@ mod tests {
         assert!(h.smoothers.iter().all(|s| s.rho == 1.0));
         let used = solve(&mut h);
         assert!(used <= 60, "{used} iterations");
+    }
+
+    /// The 5-point Laplacian of [`laplacian`] plus, on each triple
+    /// (o, p, q) of `slivers`, s u uᵀ with u = 2 e_o − e_p − e_q: the
+    /// stiffness of a sliver triangle with its obtuse angle at o (SPD still).
+    /// Rows p and q then have the off-diagonal 2s against the diagonal
+    /// s + 4, as beside the near-degenerate cells of a random mesh.
+    fn with_slivers(n: usize, slivers: &[[usize; 3]], s: f64) -> Csr {
+        let terms: Vec<(Vec<usize>, Vec<f64>)> = slivers
+            .iter()
+            .map(|t| (t.to_vec(), vec![2.0, -1.0, -1.0]))
+            .collect();
+        laplacian_plus_rank_ones(n, &terms, s)
+    }
+
+    /// z = M⁻¹ r for the smoother `s` (point rows by 1/d, blocks exactly).
+    fn smoother_solve(a: &Csr, s: &Smoother, r: &[f64]) -> Vec<f64> {
+        let mut z: Vec<f64> = r.iter().zip(&s.dinv).map(|(ri, di)| ri * di).collect();
+        s.blocks.correct(a, &s.dinv, r, None, 1.0, &mut z);
+        z
+    }
+
+    /// The rows beside slivers are flagged and relaxed in blocks of the
+    /// sliver's nodes; each block's inverse is M_bb's, formed here from its
+    /// definition; ρ(M⁻¹A) ≤ 1 still (300 power steps on M⁻¹A, whose
+    /// Rayleigh quotients xᵀAx / xᵀMx approach it from below); and CG with the
+    /// safe V-cycle needs fewer iterations with the blocks than without.
+    #[test]
+    fn block_l1_smoother_is_bounded_and_relaxes_slivers() {
+        let n = 60;
+        let slivers: Vec<[usize; 3]> = (0..16)
+            .map(|k| {
+                let o = (6 + 3 * k) * n + 8 + (k * 13) % 44;
+                [o, o - 1, o + 1]
+            })
+            .collect();
+        let a = with_slivers(n, &slivers, 50.0);
+        let mut dinv = vec![0.0; a.rows];
+        let flagged = l1_into(&a, &mut dinv).unwrap();
+        let mut acute: Vec<u32> = slivers
+            .iter()
+            .flat_map(|t| [t[1] as u32, t[2] as u32])
+            .collect();
+        acute.sort_unstable();
+        assert_eq!(flagged, acute);
+        let blocks = Blocks::find(&a, &flagged, STRENGTH_THETA).unwrap();
+        assert_eq!(blocks.len(), slivers.len());
+        assert_eq!(blocks.rows(), 3 * slivers.len());
+        for k in 0..blocks.len() {
+            let rows = &blocks.rows[blocks.start[k]..blocks.start[k + 1]];
+            let mut t = slivers[k].map(|i| i as u32);
+            t.sort_unstable();
+            assert_eq!(rows, t);
+            // M_bb: A_bb plus the off-block row sums of moduli on its diagonal
+            let entry = |i: u32, j: u32| {
+                let (idx, val) = a.row(i as usize);
+                idx.binary_search(&j).map_or(0.0, |p| val[p])
+            };
+            let mb = |p: usize, q: usize| {
+                let mut v = entry(rows[p], rows[q]);
+                if p == q {
+                    let (idx, val) = a.row(rows[p] as usize);
+                    v += idx
+                        .iter()
+                        .zip(val)
+                        .filter(|(j, _)| !rows.contains(j))
+                        .map(|(_, v)| v.abs())
+                        .sum::<f64>();
+                }
+                v
+            };
+            let inverse = &blocks.inverse[blocks.square[k]..blocks.square[k] + 9];
+            for p in 0..3 {
+                for q in 0..3 {
+                    let product: f64 = (0..3).map(|r| mb(p, r) * inverse[r * 3 + q]).sum();
+                    let unit = if p == q { 1.0 } else { 0.0 };
+                    assert!(
+                        (product - unit).abs() < 1e-12,
+                        "block {k}: ({p}, {q}) {product}"
+                    );
+                }
+            }
+        }
+        // the bound: power steps y = M⁻¹A x from a vector of every
+        // frequency; (Ax)ᵀy / xᵀAx is a Rayleigh quotient of the matrix
+        // A^{1/2} M⁻¹ A^{1/2}, similar to M⁻¹A, so it rises to ρ(M⁻¹A)
+        let mut h = Hierarchy::build(&a, true).unwrap();
+        assert_eq!(h.smoothers[0].blocks.len(), slivers.len());
+        assert!(h.smoothers[1..].iter().all(|s| s.blocks.len() == 0));
+        let mut x: Vec<f64> = (0..a.rows).map(|k| ((k * 37 % 101) as f64).sin()).collect();
+        let mut ax = vec![0.0; a.rows];
+        let mut quotient = 0.0;
+        for _ in 0..300 {
+            a.spmv(&x, &mut ax);
+            let y = smoother_solve(&a, &h.smoothers[0], &ax);
+            quotient = dot(&y, &ax) / dot(&x, &ax);
+            let norm = dot(&y, &y).sqrt();
+            x = y.iter().map(|v| v / norm).collect();
+        }
+        assert!(quotient <= 1.0 + 1e-12 && quotient > 0.9, "{quotient}");
+        let (with, err) = solve_known(&a, &mut h);
+        assert!(err < 1e-6, "error {err}");
+        // the same hierarchy with the point ℓ1 smoother on the sliver rows
+        h.smoothers[0].blocks = Blocks::default();
+        let (without, err) = solve_known(&a, &mut h);
+        assert!(err < 1e-6, "error {err}");
+        assert!(
+            with < without,
+            "{with} iterations with blocks, {without} without"
+        );
     }
 
     #[test]

@@ -856,8 +856,9 @@ mod tests {
     /// and kept, and CG stays within a few iterations a solve. Measured
     /// (release, 2 threads): the table 201² over 8 iterations 74 CG
     /// iterations in 16 solves (4.6 a solve, 6.6 on 81², 3.8 on 317²); the
-    /// corkscrew's `delaunay:40000:1` over 4 iterations 105 in 8 (13.1 a
-    /// solve, 10.3 at 5000 nodes, 16.5 at 10⁵). The bounds leave a third
+    /// corkscrew's `delaunay:40000:1` over 4 iterations 107 in 8 (13.4 a
+    /// solve; 14.1 at 10⁵, where it was 16.5 before the block smoother of
+    /// [`super::super::amg`]'s safe hierarchies). The bounds leave a third
     /// more: a weaker smoother, prolongator or stop rule crosses them.
     #[test]
     fn default_multigrid_keeps_its_hierarchies_and_few_cg_iterations() {
