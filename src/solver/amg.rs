@@ -622,7 +622,7 @@ pub const BLOCK_MAX: usize = 16;
 /// xᵀAx / xᵀD_ℓ1x near 10⁻³) is neither smoothed away nor represented by the
 /// constants of an aggregate. CG then plateaus: the first solve of a
 /// corkscrew `delaunay:10⁶:1` mesh took 68 iterations, where the later ones
-/// take 17. Each such row (see [`l1_into`]) starts a block with its
+/// take 15 – 23 (with the blocks, 21). Each such row (see [`l1_into`]) starts a block with its
 /// unassigned strong neighbours, |a_ij| ≥ θ √(a_ii a_jj) (θ of the
 /// aggregation), at most [`BLOCK_MAX`] rows, strongest first, in row order.
 ///
