@@ -712,9 +712,10 @@ impl Blocks {
 
     /// Turns the point ℓ1 step `out` += c2 D_ℓ1⁻¹ r on the block rows into
     /// the block one, out_b += c2 M_bb⁻¹ r_b, with r = b − A x (r = b
-    /// without `x`): adds c2 (M_bb⁻¹ r_b − D_ℓ1⁻¹ r_b) on every block b.
-    /// The blocks are few (hundreds at 10⁶ nodes), so this runs after the
-    /// parallel pass, in order, on the rows of the blocks only.
+    /// without `x`): adds c2 (M_bb⁻¹ r_b − D_ℓ1⁻¹ r_b) on every block b,
+    /// after the parallel pass. The blocks are few (hundreds at 10⁶ nodes):
+    /// up to [`CHUNK`] block rows in order on one thread; above, each block's
+    /// terms in parallel and then added in order (the same sums either way).
     fn correct(
         &self,
         a: &Csr,
@@ -724,24 +725,43 @@ impl Blocks {
         c2: f64,
         out: &mut [f64],
     ) {
-        let mut r = [0.0; BLOCK_MAX];
-        for k in 0..self.len() {
+        let terms = |k: usize, delta: &mut [f64]| {
             let rows = &self.rows[self.start[k]..self.start[k + 1]];
             let m = rows.len();
+            let mut r = [0.0; BLOCK_MAX];
             for (rp, &i) in r.iter_mut().zip(rows) {
                 let i = i as usize;
                 *rp = b[i] - x.map_or(0.0, |x| a.row_dot(i, x));
             }
             let inverse = &self.inverse[self.square[k]..self.square[k] + m * m];
-            for (p, &i) in rows.iter().enumerate() {
-                let i = i as usize;
+            for (p, (&i, dp)) in rows.iter().zip(delta.iter_mut()).enumerate() {
                 let solved: f64 = inverse[p * m..(p + 1) * m]
                     .iter()
                     .zip(&r[..m])
                     .map(|(v, rq)| v * rq)
                     .sum();
-                out[i] += c2 * (solved - dinv[i] * r[p]);
+                *dp = c2 * (solved - dinv[i as usize] * r[p]);
             }
+        };
+        if self.rows.len() <= CHUNK {
+            let mut delta = [0.0; BLOCK_MAX];
+            for k in 0..self.len() {
+                let rows = &self.rows[self.start[k]..self.start[k + 1]];
+                terms(k, &mut delta[..rows.len()]);
+                for (&i, d) in rows.iter().zip(&delta) {
+                    out[i as usize] += d;
+                }
+            }
+            return;
+        }
+        let mut delta = vec![0.0; self.rows.len()];
+        split_by(&mut delta, &self.start)
+            .into_par_iter()
+            .with_min_len(64)
+            .enumerate()
+            .for_each(|(k, (_, d))| terms(k, d));
+        for (&i, d) in self.rows.iter().zip(&delta) {
+            out[i as usize] += d;
         }
     }
 }
@@ -2011,6 +2031,23 @@ mod tests {
         z
     }
 
+    /// M_bb (row-major) of the block of `rows`, from its definition: A_bb
+    /// with the off-block row sums of moduli added to its diagonal.
+    fn block_matrix(a: &Csr, rows: &[u32]) -> Vec<f64> {
+        let m = rows.len();
+        let mut mb = vec![0.0; m * m];
+        for (p, &i) in rows.iter().enumerate() {
+            let (idx, val) = a.row(i as usize);
+            for (j, v) in idx.iter().zip(val) {
+                match rows.iter().position(|r| r == j) {
+                    Some(q) => mb[p * m + q] += v,
+                    None => mb[p * m + p] += v.abs(),
+                }
+            }
+        }
+        mb
+    }
+
     /// The rows beside slivers are flagged and relaxed in blocks of the
     /// sliver's nodes; each block's inverse is M_bb's, formed here from its
     /// definition; ρ(M⁻¹A) ≤ 1 still (300 power steps on M⁻¹A, whose
@@ -2042,28 +2079,11 @@ mod tests {
             let mut t = slivers[k].map(|i| i as u32);
             t.sort_unstable();
             assert_eq!(rows, t);
-            // M_bb: A_bb plus the off-block row sums of moduli on its diagonal
-            let entry = |i: u32, j: u32| {
-                let (idx, val) = a.row(i as usize);
-                idx.binary_search(&j).map_or(0.0, |p| val[p])
-            };
-            let mb = |p: usize, q: usize| {
-                let mut v = entry(rows[p], rows[q]);
-                if p == q {
-                    let (idx, val) = a.row(rows[p] as usize);
-                    v += idx
-                        .iter()
-                        .zip(val)
-                        .filter(|(j, _)| !rows.contains(j))
-                        .map(|(_, v)| v.abs())
-                        .sum::<f64>();
-                }
-                v
-            };
+            let mb = block_matrix(&a, rows);
             let inverse = &blocks.inverse[blocks.square[k]..blocks.square[k] + 9];
             for p in 0..3 {
                 for q in 0..3 {
-                    let product: f64 = (0..3).map(|r| mb(p, r) * inverse[r * 3 + q]).sum();
+                    let product: f64 = (0..3).map(|r| mb[p * 3 + r] * inverse[r * 3 + q]).sum();
                     let unit = if p == q { 1.0 } else { 0.0 };
                     assert!(
                         (product - unit).abs() < 1e-12,
@@ -2099,6 +2119,51 @@ mod tests {
             with < without,
             "{with} iterations with blocks, {without} without"
         );
+    }
+
+    /// With more block rows than a chunk the blocks are solved in
+    /// parallel: on each block M_bb z_b = r_b still, and z is the same
+    /// on 1 and 3 threads.
+    #[test]
+    fn many_blocks_are_solved_exactly_in_parallel() {
+        let n = 150;
+        let slivers: Vec<[usize; 3]> = (1..n - 1)
+            .flat_map(|i| (2..n - 2).step_by(4).map(move |j| i * n + j))
+            .map(|o| [o, o - 1, o + 1])
+            .collect();
+        let a = with_slivers(n, &slivers, 50.0);
+        let h = Hierarchy::build(&a, true).unwrap();
+        let blocks = &h.smoothers[0].blocks;
+        assert_eq!(blocks.len(), slivers.len());
+        assert!(blocks.rows() > CHUNK);
+        let r: Vec<f64> = (0..a.rows).map(|k| ((k * 37 % 101) as f64).sin()).collect();
+        let on = |threads: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap()
+                .install(|| smoother_solve(&a, &h.smoothers[0], &r))
+        };
+        let z = on(3);
+        assert_eq!(on(1), z);
+        for k in 0..blocks.len() {
+            let rows = &blocks.rows[blocks.start[k]..blocks.start[k + 1]];
+            let mb = block_matrix(&a, rows);
+            let m = rows.len();
+            for (p, &i) in rows.iter().enumerate() {
+                let mz: f64 = (0..m).map(|q| mb[p * m + q] * z[rows[q] as usize]).sum();
+                let want = r[i as usize];
+                assert!(
+                    (mz - want).abs() < 1e-12 * (1.0 + want.abs()),
+                    "row {i}: {mz} against {want}"
+                );
+            }
+        }
+        // a row outside every block keeps the point ℓ1 step
+        let free = (0..a.rows)
+            .find(|i| !blocks.rows.contains(&(*i as u32)))
+            .unwrap();
+        assert_eq!(z[free], r[free] * h.smoothers[0].dinv[free]);
     }
 
     #[test]
