@@ -33,10 +33,10 @@
 //! interval) before and after the coarse correction. A polynomial in D⁻¹A times
 //! D⁻¹ is symmetric, so the cycle is a symmetric positive definite operator
 //! and a valid CG preconditioner. On the finest level of a `safe` hierarchy
-//! the few rows that an off-diagonal outweighs (beside near-degenerate
+//! the few rows that an off-diagonal outweighs (beside nearly flat
 //! triangles) are relaxed in small blocks by an exact solve, the block ℓ1
-//! smoother of [`Blocks`], with the same bound. Every kernel (products, smoothing, transfer)
-//! computes each output row from its own inputs in a fixed order, and rayon
+//! smoother of [`Blocks`], with the same bound. Every kernel (products,
+//! smoothing, transfer) computes each output row from its own inputs in a fixed order, and rayon
 //! only splits rows between threads: the result is bit-for-bit the same for
 //! any number of threads. Dot products are in [`dot`], summed by fixed chunks.
 //!
@@ -615,16 +615,17 @@ pub const BLOCK_MAX: usize = 16;
 /// small groups of rows that the ℓ1 smoother's point relaxation damps too
 /// much, relaxed together by an exact solve.
 ///
-/// A near-degenerate reference triangle (an angle near π, as Delaunay meshes
-/// of random points have a few) puts an off-diagonal entry into K that
-/// outweighs the diagonal, max_{j≠i} |a_ij| > a_ii: there d_ℓ1 / a_ii is
-/// large, and the error that lives on the cell's nodes (its Rayleigh quotient
+/// A nearly flat triangle (an angle near π, as Delaunay meshes of random
+/// points have a few) puts an off-diagonal entry into K that outweighs the
+/// diagonal, max_{j≠i} |a_ij| > a_ii: there d_ℓ1 / a_ii is large, and the
+/// error that lives on the cell's nodes (its Rayleigh quotient
 /// xᵀAx / xᵀD_ℓ1x near 10⁻³) is neither smoothed away nor represented by the
 /// constants of an aggregate. CG then plateaus: the first solve of a
 /// corkscrew `delaunay:10⁶:1` mesh took 68 iterations, where the later ones
-/// take 15 – 23 (with the blocks, 21). Each such row (see [`l1_into`]) starts a block with its
-/// unassigned strong neighbours, |a_ij| ≥ θ √(a_ii a_jj) (θ of the
-/// aggregation), at most [`BLOCK_MAX`] rows, strongest first, in row order.
+/// take 15 – 23 (with the blocks, 21). Each such row (see [`l1_into`])
+/// starts a block with its unassigned strong neighbours,
+/// |a_ij| ≥ θ √(a_ii a_jj) (θ of the aggregation), at most [`BLOCK_MAX`]
+/// rows, strongest first, in row order.
 ///
 /// On a block b the smoother solves with M_bb = A_bb + diag(Σ_{j∉b} |a_ij|)
 /// (the block ℓ1 smoother of Baker, Falgout, Kolev & Yang 2011; a block of
