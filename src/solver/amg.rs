@@ -125,15 +125,18 @@ impl Csr {
             .sum()
     }
 
+    /// a_ii (zero where row i has no diagonal entry).
+    pub fn diagonal_entry(&self, i: usize) -> f64 {
+        let (idx, val) = self.row(i);
+        idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p])
+    }
+
     /// The diagonal (zero where a row has no diagonal entry).
     pub fn diagonal(&self) -> Vec<f64> {
         (0..self.rows)
             .into_par_iter()
             .with_min_len(CHUNK)
-            .map(|i| {
-                let (idx, val) = self.row(i);
-                idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p])
-            })
+            .map(|i| self.diagonal_entry(i))
             .collect()
     }
 
@@ -538,9 +541,8 @@ fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
             let mut rho = 0.0f64;
             for (k, di) in ds.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
-                let (idx, val) = a.row(i);
-                let d = idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p]);
-                let sum = val.iter().map(|v| v.abs()).sum::<f64>();
+                let d = a.diagonal_entry(i);
+                let sum = a.row(i).1.iter().map(|v| v.abs()).sum::<f64>();
                 if !(d.is_finite() && d > 0.0) {
                     return (rho, Some(i));
                 }
@@ -655,10 +657,6 @@ impl Blocks {
         if flagged.is_empty() {
             return Ok(blocks);
         }
-        let diagonal = |i: usize| {
-            let (idx, val) = a.row(i);
-            idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p])
-        };
         let mut taken = std::collections::HashSet::new();
         let mut members: Vec<(f64, u32)> = vec![];
         for &f in flagged {
@@ -666,14 +664,14 @@ impl Blocks {
                 continue;
             }
             let i = f as usize;
-            let dii = diagonal(i);
+            let dii = a.diagonal_entry(i);
             members.clear();
             let (idx, val) = a.row(i);
             for (&j, &v) in idx.iter().zip(val) {
                 if j == f || taken.contains(&j) {
                     continue;
                 }
-                let scale = (dii * diagonal(j as usize)).abs().sqrt();
+                let scale = (dii * a.diagonal_entry(j as usize)).abs().sqrt();
                 if v.abs() >= theta * scale {
                     members.push((v.abs() / scale, j));
                 }
