@@ -859,7 +859,10 @@ mod tests {
     /// corkscrew's `delaunay:40000:1` over 4 iterations 107 in 8 (13.4 a
     /// solve; 14.1 at 10⁵, where it was 16.5 before the block smoother of
     /// [`super::super::amg`]'s safe hierarchies). The bounds leave a third
-    /// more: a weaker smoother, prolongator or stop rule crosses them.
+    /// more: a weaker smoother, prolongator or stop rule crosses them. And
+    /// the first iteration alone on the raw `delaunay:100000:1`, where the
+    /// rows of its slivers made CG stall: 20.0 a solve with the block
+    /// smoother, 26.5 with the point ℓ1 smoother on every row (bound 23).
     #[test]
     fn default_multigrid_keeps_its_hierarchies_and_few_cg_iterations() {
         let d = Builtin::Table.domain();
@@ -876,7 +879,13 @@ mod tests {
             4,
             17.5,
         );
-        for (mesh, surface, n, bound) in [table, random] {
+        let raw = (
+            generate::delaunay(&d, 100_000, 1).unwrap(),
+            Builtin::Corkscrew,
+            1,
+            23.0,
+        );
+        for (mesh, surface, n, bound) in [table, random, raw] {
             let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, n);
             let a = super::super::adapt_with_solver(
                 &mesh,
