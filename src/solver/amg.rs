@@ -49,6 +49,8 @@
 
 use rayon::prelude::*;
 
+use faer::linalg::solvers::DenseSolveCore;
+
 use super::linear::{Cholesky, LinearError, LowerPattern};
 
 /// Unknowns at or below which a level is solved directly (sparse Cholesky).
@@ -767,7 +769,8 @@ impl Blocks {
 
 /// M_bb⁻¹ (row-major) for the block of `rows` (ascending) of `a`, with
 /// M_bb = A_bb + diag(Σ_{j∉b} |a_ij|) (see [`Blocks`]), from its Cholesky
-/// factor; an error names the block's row where a pivot is not positive.
+/// factor (faer's dense one); an error names the block's row where a pivot
+/// is not positive.
 fn block_inverse(a: &Csr, rows: &[u32]) -> Result<Vec<f64>, LinearError> {
     let m = rows.len();
     let mut mb = vec![0.0; m * m];
@@ -780,37 +783,15 @@ fn block_inverse(a: &Csr, rows: &[u32]) -> Result<Vec<f64>, LinearError> {
             }
         }
     }
-    // in place: the lower triangle becomes L with M_bb = L Lᵀ
-    for c in 0..m {
-        let pivot = mb[c * m + c] - (0..c).map(|k| mb[c * m + k].powi(2)).sum::<f64>();
-        if !(pivot.is_finite() && pivot > 0.0) {
-            return Err(LinearError::NotPositiveDefinite {
-                pivot: rows[c] as usize,
-            });
+    let mb = faer::Mat::from_fn(m, m, |p, q| mb[p * m + q]);
+    let llt = mb.llt(faer::Side::Lower).map_err(|e| {
+        let faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index } = e;
+        LinearError::NotPositiveDefinite {
+            pivot: rows[index.min(m - 1)] as usize,
         }
-        let l = pivot.sqrt();
-        mb[c * m + c] = l;
-        for r in c + 1..m {
-            let s = mb[r * m + c] - (0..c).map(|k| mb[r * m + k] * mb[c * m + k]).sum::<f64>();
-            mb[r * m + c] = s / l;
-        }
-    }
-    // column q of the inverse: L y = e_q, Lᵀ z = y
-    let mut inverse = vec![0.0; m * m];
-    let mut y = vec![0.0; m];
-    for q in 0..m {
-        for r in 0..m {
-            let e = if r == q { 1.0 } else { 0.0 };
-            y[r] = (e - (0..r).map(|k| mb[r * m + k] * y[k]).sum::<f64>()) / mb[r * m + r];
-        }
-        for r in (0..m).rev() {
-            y[r] = (y[r] - (r + 1..m).map(|k| mb[k * m + r] * y[k]).sum::<f64>()) / mb[r * m + r];
-        }
-        for r in 0..m {
-            inverse[r * m + q] = y[r];
-        }
-    }
-    Ok(inverse)
+    })?;
+    let inverse = llt.inverse();
+    Ok((0..m * m).map(|k| inverse[(k / m, k % m)]).collect())
 }
 
 /// Two parts of a Gershgorin pass, each (largest row bound, first row whose
