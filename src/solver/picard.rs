@@ -430,9 +430,16 @@ impl<'a> Stepper<'a> {
     /// CG iterations over 10 iterations, multigrid, table 317² 95 → 86 and
     /// 1001² 56 → 45; the same on the direct path (corkscrew 101 × 51, 400
     /// iterations, 848; Delaunay 2 × 10⁴ nodes, 20 iterations, 306 → 304).
-    /// The residual tolerance, not the start, decides the accuracy. A
-    /// coordinate that does not move has zero steps and starts exactly where
-    /// it is.
+    /// The residual tolerance decides the accuracy: [`super::boundary::CG_RTOL`]
+    /// or [`super::boundary::MG_RTOL`] of ‖b‖, or where the forcing term
+    /// [`super::boundary::MG_FORCING`] decides (random Delaunay meshes), a
+    /// fraction of this start's residual. On such a mesh both extrapolations
+    /// start farther than a_k itself (the early steps relax noise the next
+    /// step no longer has), and still take fewer CG iterations than a_k to
+    /// the same accuracy; the start nearest the solution in the plane of
+    /// the last two steps took as many (docs/PERFORMANCE.md, "The later
+    /// Delaunay iterations"). A coordinate that does not move has zero
+    /// steps and starts exactly where it is.
     pub fn solve_linear(&mut self) -> Result<(), SolveError> {
         // a_k + 2 s_k − s_{k−1}; a_k + s_k while s_k is the only step
         let (ws, wt) = if self.taken >= 2 {
