@@ -773,17 +773,16 @@ impl Blocks {
 /// is not positive.
 fn block_inverse(a: &Csr, rows: &[u32]) -> Result<Vec<f64>, LinearError> {
     let m = rows.len();
-    let mut mb = vec![0.0; m * m];
+    let mut mb = faer::Mat::<f64>::zeros(m, m);
     for (p, &i) in rows.iter().enumerate() {
         let (idx, val) = a.row(i as usize);
         for (&j, &v) in idx.iter().zip(val) {
             match rows.binary_search(&j) {
-                Ok(q) => mb[p * m + q] += v,
-                Err(_) => mb[p * m + p] += v.abs(),
+                Ok(q) => mb[(p, q)] += v,
+                Err(_) => mb[(p, p)] += v.abs(),
             }
         }
     }
-    let mb = faer::Mat::from_fn(m, m, |p, q| mb[p * m + q]);
     let llt = mb.llt(faer::Side::Lower).map_err(|e| {
         let faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index } = e;
         LinearError::NotPositiveDefinite {
