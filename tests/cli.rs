@@ -653,6 +653,54 @@ fn bad_input_malformed_generate_spec() {
     );
 }
 
+/// A generated mesh above the command line's node limit (10⁷) is refused
+/// before anything is allocated: 10¹⁰ nodes used to abort the process when
+/// the allocation failed.
+#[test]
+fn bad_input_generate_spec_above_the_node_limit() {
+    let w = Work::new();
+    for spec in [
+        "delaunay:10000000000",
+        "structured:100000x100000",
+        "triangles:3163x3163",
+    ] {
+        assert_bad_input(
+            &w,
+            &[
+                "adapt",
+                "--surface",
+                "corkscrew",
+                "--generate",
+                spec,
+                "-o",
+                "o.json",
+            ],
+            &format!("mesh spec `{spec}`"),
+        );
+    }
+}
+
+/// `bench` checks its parameters and every mesh spec before it prints the
+/// table's header, so bad input leaves stdout empty.
+#[test]
+fn bench_bad_input_exits_2_before_the_table() {
+    let w = Work::new();
+    let bench = [
+        "bench",
+        "--surface",
+        "corkscrew",
+        "--generate",
+        "structured:5x5",
+    ];
+    for (extra, needle) in [
+        (["--iterations", "0"], "max_iterations"),
+        (["--generate", "delaunay:99999999999"], "10000000"),
+    ] {
+        let args: Vec<&str> = bench.iter().chain(&extra).copied().collect();
+        assert_bad_input(&w, &args, needle);
+    }
+}
+
 #[test]
 fn bad_input_negative_lambda2() {
     let w = Work::new();

@@ -2,9 +2,10 @@
 
 use std::io::Write;
 
-use super::input::{load_mesh, load_surface, parallelism, save_mesh, write_atomically};
+use super::input::{
+    generate_mesh, generate_spec, load_mesh, load_surface, parallelism, save_mesh, write_atomically,
+};
 use super::{AdaptArgs, CliError};
-use crate::solver::generate::GenerateSpec;
 use crate::solver::{self, NoProgress, Params, SolveError};
 
 /// Maps a solver error to an exit code: what the input causes is exit 2.
@@ -24,10 +25,7 @@ pub fn run_adapt(args: &AdaptArgs) -> Result<(), CliError> {
     let surface = load_surface(&args.surface)?;
     let mesh = match (&args.source.mesh, &args.source.generate) {
         (Some(path), _) => load_mesh(path, surface.as_ref())?,
-        (None, Some(spec)) => {
-            let spec = GenerateSpec::parse(spec).map_err(CliError::input)?;
-            spec.generate(&surface.domain()).map_err(CliError::input)?
-        }
+        (None, Some(spec)) => generate_mesh(&generate_spec(spec)?, surface.as_ref())?,
         (None, None) => return Err(CliError::input("give --mesh or --generate")),
     };
     let params = Params {

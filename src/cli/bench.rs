@@ -3,9 +3,8 @@
 
 use std::time::Instant;
 
-use super::input::{load_surface, parallelism};
+use super::input::{generate_mesh, generate_spec, load_surface, parallelism};
 use super::{BenchArgs, CliError};
-use crate::solver::generate::GenerateSpec;
 use crate::solver::{self, Control, IterationInfo, Params, StopRule};
 
 /// Peak resident memory of this process so far (VmHWM of /proc/self/status),
@@ -24,6 +23,13 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
         stop: StopRule::Iterations,
         ..Params::default()
     };
+    // bad input fails before the table starts: one line on stderr, exit 2
+    params.validate().map_err(CliError::input)?;
+    let specs = args
+        .generate
+        .iter()
+        .map(|s| generate_spec(s))
+        .collect::<Result<Vec<_>, _>>()?;
     let parallelism = parallelism(args.threads);
     println!(
         "{:>9} {:>9} {:>5} | {:>8} {:>8} {:>8} {:>8} {:>8} {:>8} | {:>8} {:>8} | {:>8} {:>9} {:>8} {:>9}",
@@ -43,9 +49,8 @@ pub fn run_bench(args: &BenchArgs) -> Result<(), CliError> {
         "cg/solve",
         "peak_MiB"
     );
-    for spec in &args.generate {
-        let spec = GenerateSpec::parse(spec).map_err(CliError::input)?;
-        let mesh = spec.generate(&surface.domain()).map_err(CliError::input)?;
+    for spec in &specs {
+        let mesh = generate_mesh(spec, surface.as_ref())?;
         // the end of every iteration, to tell the first (which sets the
         // linear solver up and starts CG cold) from the ones after it
         let mut ends: Vec<Instant> = Vec::with_capacity(args.iterations);

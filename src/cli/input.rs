@@ -3,9 +3,44 @@
 use std::path::Path;
 
 use super::CliError;
+use crate::formats::gltf::GltfLimits;
 use crate::formats::json;
+use crate::solver::generate::GenerateSpec;
 use crate::solver::surface::{Surface, SurfaceSpec};
 use crate::solver::{Mesh, Parallelism};
+
+/// The most nodes a command takes in one mesh, generated or read from a
+/// glTF file (which states its counts before anything is allocated): ten
+/// million. An adaptation peaks near 1 GiB at 10⁶ nodes and grows linearly
+/// (docs/PERFORMANCE.md), so this is about as large as a machine of a few
+/// tens of GiB can run; a larger request fails at once with exit 2 rather
+/// than running the machine out of memory.
+pub const MAX_NODES: usize = 10_000_000;
+
+/// The glTF reader's limits on the command line: [`MAX_NODES`] vertices, and
+/// two triangles a vertex.
+pub const GLTF_LIMITS: GltfLimits = GltfLimits {
+    max_vertices: MAX_NODES,
+    max_triangles: 2 * MAX_NODES,
+};
+
+/// `--generate SPEC` read, and refused when it asks for more than
+/// [`MAX_NODES`] nodes (before anything is allocated).
+pub fn generate_spec(spec: &str) -> Result<GenerateSpec, CliError> {
+    let parsed = GenerateSpec::parse(spec).map_err(CliError::input)?;
+    let nodes = parsed.node_count();
+    if nodes > MAX_NODES {
+        return Err(CliError::input(format!(
+            "mesh spec `{spec}`: {nodes} nodes, more than the {MAX_NODES} a mesh may have here"
+        )));
+    }
+    Ok(parsed)
+}
+
+/// The mesh of a [`generate_spec`] on `surface`'s domain.
+pub fn generate_mesh(spec: &GenerateSpec, surface: &dyn Surface) -> Result<Mesh, CliError> {
+    spec.generate(&surface.domain()).map_err(CliError::input)
+}
 
 /// A surface from a built-in name, `@file.json`, or an inline JSON definition
 /// (`{"kind": …}`).
@@ -69,7 +104,7 @@ pub fn load_mesh(path: &Path, surface: &dyn Surface) -> Result<Mesh, CliError> {
             &bytes,
             crate::formats::gltf::UvSource::Texcoord,
             surface,
-            &crate::formats::gltf::GltfLimits::default(),
+            &GLTF_LIMITS,
         ),
     }
     .map_err(|e| CliError::input(format!("mesh '{name}': {e}")))
