@@ -29,8 +29,8 @@
 //!    (see [`super::linear`]) solves exactly.
 //!
 //! One application is a symmetric V(1,1) cycle: a Chebyshev polynomial
-//! smoother of degree [`CHEBYSHEV_DEGREE`] in D⁻¹A on [ρ/30, ρ] (pyamg's default
-//! interval) before and after the coarse correction. A polynomial in D⁻¹A times
+//! smoother of degree [`CHEBYSHEV_DEGREE`] in D⁻¹A on [ρ/5, ρ]
+//! ([`CHEBYSHEV_LOWER`]) before and after the coarse correction. A polynomial in D⁻¹A times
 //! D⁻¹ is symmetric, so the cycle is a symmetric positive definite operator
 //! and a valid CG preconditioner. On the finest level of a `safe` hierarchy
 //! the few rows that an off-diagonal outweighs (beside nearly flat
@@ -59,11 +59,25 @@ pub const COARSE_SIZE: usize = 1000;
 pub const MAX_LEVELS: usize = 25;
 /// Degree of the Chebyshev smoother (matrix–vector products per sweep).
 ///
-/// Degree 1 is damped Jacobi with ω = 2 / (ρ (1 + 1/30)). Measured at 10⁶
-/// nodes (table surface, 2 cores): degree 1 needs 7 CG iterations per solve
-/// in 0.5 s, degree 2 also 7 in 0.77 s, degree 3 8 in 1.2 s; the finest
-/// level's matrix passes dominate, so the cheapest smoother wins.
+/// Degree 1 is damped Jacobi with ω = 2 / (ρ (1 + [`CHEBYSHEV_LOWER`])).
+/// Measured at 10⁶ nodes (table surface, 2 cores, on the interval
+/// [ρ/30, ρ] of then): degree 1 needs 7 CG iterations per solve in 0.5 s,
+/// degree 2 also 7 in 0.77 s, degree 3 8 in 1.2 s; the finest level's
+/// matrix passes dominate, so the cheapest smoother wins.
 pub const CHEBYSHEV_DEGREE: usize = 1;
+/// The lower end of the smoother's interval [ρ · `CHEBYSHEV_LOWER`, ρ] of
+/// D⁻¹A's spectrum, as a fraction of ρ: the modes it damps. At degree 1
+/// the interval only sets the damping, ω = 2 / (ρ (1 + 1/5)) = 1.67 / ρ, and
+/// pyamg's [ρ/30, ρ] (for higher degrees) gave ω = 1.94 / ρ: with ρ a
+/// slight overestimate, the top of the spectrum was hardly damped
+/// (1 − ω λ_max ≈ −0.8). Measured with `adapt --stop iterations`, CG
+/// iterations in all for ρ/30, ρ/8, ρ/6, ρ/5, ρ/4 and ρ/3 (docs/PERFORMANCE.md,
+/// "The smoother's damping"): the table 317², 10 iterations, 70, 56, 54,
+/// **52**, 54, 58; with fixed edges, 30 iterations, 136, 118, 116,
+/// **116**, 118, 120; the corrugated 317² on multigrid, 30 iterations, 240,
+/// 179, 169, **162**, 160, 164; the corkscrew 1001 × 501, 4 iterations, 44,
+/// 34, 30, **30**, 30, 31.
+pub const CHEBYSHEV_LOWER: f64 = 0.2;
 /// Strength threshold on the finest level (halved on every coarser level).
 pub const STRENGTH_THETA: f64 = 0.08;
 /// Rows per parallel task: large enough that rayon's overhead vanishes,
@@ -564,7 +578,7 @@ fn gershgorin_into(a: &Csr, dinv: &mut [f64]) -> Result<f64, LinearError> {
 ///
 /// Every row of D_ℓ1⁻¹A has Σ_j |a_ij| / d_i = 1, so by Gershgorin's
 /// theorem ρ(D_ℓ1⁻¹A) ≤ 1 for any matrix, with no estimate: the smoother of
-/// a `safe` hierarchy takes ρ = 1, and a Chebyshev smoother on [1/30, 1] is
+/// a `safe` hierarchy takes ρ = 1, and a Chebyshev smoother on [1/5, 1] is
 /// convergent. Unlike the global Gershgorin bound max_i d_i / a_ii, which a
 /// single badly shaped cell sets for every row, each row is damped by its
 /// own d_i / a_ii: near such a cell only.
@@ -1413,10 +1427,11 @@ fn residual(a: &Csr, b: &[f64], x: &[f64], r: &mut [f64]) {
 
 /// The coefficients (c1, c2) of Chebyshev step k (Saad, *Iterative Methods
 /// for Sparse Linear Systems*, Alg. 12.1) for A x = b preconditioned by D⁻¹
-/// on the interval [ρ/30, ρ] of D⁻¹A's spectrum: d ← c1 d + c2 D⁻¹(b − A x),
-/// x ← x + d. `rho_old` carries the recurrence from step to step.
+/// on the interval [ρ · [`CHEBYSHEV_LOWER`], ρ] of D⁻¹A's spectrum:
+/// d ← c1 d + c2 D⁻¹(b − A x), x ← x + d. `rho_old` carries the recurrence
+/// from step to step.
 fn chebyshev_step(s: &Smoother, k: usize, rho_old: &mut f64) -> (f64, f64) {
-    let (lo, hi) = (s.rho / 30.0, s.rho);
+    let (lo, hi) = (s.rho * CHEBYSHEV_LOWER, s.rho);
     let theta = 0.5 * (hi + lo);
     let delta = 0.5 * (hi - lo);
     let sigma = theta / delta;
@@ -1758,7 +1773,10 @@ mod tests {
     }
 
     /// CG with the V-cycle converges in few iterations, and their number
-    /// hardly grows with the grid (the point of a multilevel method).
+    /// hardly grows with the grid (the point of a multilevel method). With
+    /// the smoother's interval [ρ/5, ρ] it takes 11 – 13 iterations here;
+    /// with pyamg's [ρ/30, ρ], whose damping leaves the top of the spectrum
+    /// nearly undamped, it took 22 – 25.
     #[test]
     fn preconditioned_cg_converges_independently_of_size() {
         let mut counts = vec![];
@@ -1771,7 +1789,7 @@ mod tests {
                 counts.push(used);
             }
         }
-        assert!(counts.iter().all(|&c| c <= 40), "{counts:?}");
+        assert!(counts.iter().all(|&c| c <= 16), "{counts:?}");
         assert!(counts[2] <= 2 * counts[0] + 4, "{counts:?}");
     }
 
