@@ -861,15 +861,18 @@ mod tests {
     /// What the default path's multigrid costs above the direct path's
     /// size, as counts (not times): each system's hierarchy is set up once
     /// and kept, and CG stays within a few iterations a solve. Measured
-    /// (release, 2 threads): the table 201² over 8 iterations 74 CG
-    /// iterations in 16 solves (4.6 a solve, 6.6 on 81², 3.8 on 317²); the
-    /// corkscrew's `delaunay:40000:1` over 4 iterations 107 in 8 (13.4 a
-    /// solve; 14.1 at 10⁵, where it was 16.5 before the block smoother of
-    /// [`super::super::amg`]'s safe hierarchies). The bounds leave a third
-    /// more: a weaker smoother, prolongator or stop rule crosses them. And
-    /// the first iteration alone on the raw `delaunay:100000:1`, where the
-    /// rows of its slivers made CG stall: 20.0 a solve with the block
-    /// smoother, 26.5 with the point ℓ1 smoother on every row (bound 23).
+    /// (release, 2 threads): the table 201² over 8 iterations 56 CG
+    /// iterations in 16 solves (3.5 a solve, 4.5 on 81², 2.75 on 317²); the
+    /// corkscrew's `delaunay:40000:1` over 4 iterations 89 in 8 (11.1 a
+    /// solve). Before the smoother's interval [ρ/5, ρ] of
+    /// [`super::super::amg::CHEBYSHEV_LOWER`] (pyamg's [ρ/30, ρ]) they were
+    /// 4.6, 6.6, 3.75 and 13.4 a solve. The bounds leave about a fifth
+    /// more: that smoother (checked), a weaker prolongator or stop rule
+    /// crosses them. And the
+    /// first iteration alone on the raw `delaunay:100000:1`, where the rows
+    /// of its slivers made CG stall: 15.0 a solve with the block smoother
+    /// (20.0 on [ρ/30, ρ], and 26.5 there with the point ℓ1 smoother on
+    /// every row).
     #[test]
     fn default_multigrid_keeps_its_hierarchies_and_few_cg_iterations() {
         let d = Builtin::Table.domain();
@@ -877,20 +880,20 @@ mod tests {
             generate::structured(&d, 201, 201).unwrap(),
             Builtin::Table,
             8,
-            6.2,
+            4.2,
         );
         let d = Builtin::Corkscrew.domain();
         let random = (
             generate::delaunay(&d, 40_000, 1).unwrap(),
             Builtin::Corkscrew,
             4,
-            17.5,
+            13.0,
         );
         let raw = (
             generate::delaunay(&d, 100_000, 1).unwrap(),
             Builtin::Corkscrew,
             1,
-            23.0,
+            18.0,
         );
         for (mesh, surface, n, bound) in [table, random, raw] {
             let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, n);
