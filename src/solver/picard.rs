@@ -868,11 +868,10 @@ mod tests {
     /// [`super::super::amg::CHEBYSHEV_LOWER`] (pyamg's [ρ/30, ρ]) they were
     /// 4.6, 6.6, 3.75 and 13.4 a solve. The bounds leave about a fifth
     /// more: that smoother (checked), a weaker prolongator or stop rule
-    /// crosses them. And the
-    /// first iteration alone on the raw `delaunay:100000:1`, where the rows
-    /// of its slivers made CG stall: 15.0 a solve with the block smoother
-    /// (20.0 on [ρ/30, ρ], and 26.5 there with the point ℓ1 smoother on
-    /// every row).
+    /// crosses them. And the first iteration alone on the raw
+    /// `delaunay:100000:1`, where the rows of its slivers made CG stall:
+    /// 15.0 a solve with the block smoother (20.0 on [ρ/30, ρ], and 26.5
+    /// there with the point ℓ1 smoother on every row).
     #[test]
     fn default_multigrid_keeps_its_hierarchies_and_few_cg_iterations() {
         let d = Builtin::Table.domain();
