@@ -10,19 +10,12 @@ use crate::solver::surface::{Surface, SurfaceSpec};
 use crate::solver::{Mesh, Parallelism};
 
 /// The most nodes a command takes in one mesh, generated or read from a
-/// glTF file (which states its counts before anything is allocated): ten
-/// million. An adaptation peaks near 1 GiB at 10⁶ nodes and grows linearly
-/// (docs/PERFORMANCE.md), so this is about as large as a machine of a few
-/// tens of GiB can run; a larger request fails at once with exit 2 rather
-/// than running the machine out of memory.
-pub const MAX_NODES: usize = 10_000_000;
-
-/// The glTF reader's limits on the command line: [`MAX_NODES`] vertices, and
-/// two triangles a vertex.
-pub const GLTF_LIMITS: GltfLimits = GltfLimits {
-    max_vertices: MAX_NODES,
-    max_triangles: 2 * MAX_NODES,
-};
+/// glTF file (which states its counts before anything is allocated): the
+/// glTF reader's default, ten million. An adaptation peaks near 1 GiB at
+/// 10⁶ nodes and grows linearly (docs/PERFORMANCE.md), so this is about as
+/// large as a machine of a few tens of GiB can run; a larger request fails
+/// at once with exit 2 rather than running the machine out of memory.
+pub const MAX_NODES: usize = GltfLimits::DEFAULT.max_vertices;
 
 /// `--generate SPEC` read, and refused when it asks for more than
 /// [`MAX_NODES`] nodes (before anything is allocated).
@@ -104,7 +97,7 @@ pub fn load_mesh(path: &Path, surface: &dyn Surface) -> Result<Mesh, CliError> {
             &bytes,
             crate::formats::gltf::UvSource::Texcoord,
             surface,
-            &GLTF_LIMITS,
+            &GltfLimits::DEFAULT,
         ),
     }
     .map_err(|e| CliError::input(format!("mesh '{name}': {e}")))

@@ -85,13 +85,17 @@ pub struct GltfLimits {
     pub max_triangles: usize,
 }
 
+impl GltfLimits {
+    /// 10 million vertices, 20 million triangles (the command line's limits).
+    pub const DEFAULT: Self = Self {
+        max_vertices: 10_000_000,
+        max_triangles: 20_000_000,
+    };
+}
+
 impl Default for GltfLimits {
-    /// 10 million vertices, 20 million triangles.
     fn default() -> Self {
-        Self {
-            max_vertices: 10_000_000,
-            max_triangles: 20_000_000,
-        }
+        Self::DEFAULT
     }
 }
 
