@@ -78,6 +78,25 @@ pub const CHEBYSHEV_DEGREE: usize = 1;
 /// 179, 169, **162**, 160, 164; the corkscrew 1001 × 501, 4 iterations, 44,
 /// 34, 30, **30**, 30, 31.
 pub const CHEBYSHEV_LOWER: f64 = 0.2;
+/// A [`pcg`] solve that may take the nested-iteration start
+/// (`Hierarchy::nested_start`) takes it when its start's residual is more
+/// than NESTED_START_ABOVE times CG's target (CG would need some four
+/// iterations or more) and the absolute target decides, not the forcing
+/// term. The start costs about half a CG iteration (the restrictions, the
+/// coarse levels' F-cycle, one interpolation and one product with A) and
+/// saves CG most where the start's error is smooth: the first iteration
+/// from the input mesh (CG iterations of both systems, `adapt --stop
+/// iterations --max-iterations 1`): the table 317² 12 → 10, 633² 12 → 10,
+/// 1001² 12 → 8, the corkscrew 1001 × 501 15 → 13. Where the forcing term
+/// decides (the random Delaunay meshes) it saved nothing (30 → 30 at 10⁵
+/// nodes). The later iterations start from an extrapolation, whose error is
+/// not the smooth first step: there an F-cycle (the finest level's V-cycle
+/// too) before each solve whose residual passed the threshold cost more
+/// than it saved (the corrugated 317², 30 iterations: 162 → 148 CG
+/// iterations, with 26 F-cycles of about 1.6 CG iterations' work each), so
+/// [`Start::MayNest`] is for the run's first solve only
+/// (docs/PERFORMANCE.md, "The first solve: a nested-iteration start").
+pub const NESTED_START_ABOVE: f64 = 100.0;
 /// Strength threshold on the finest level (halved on every coarser level).
 pub const STRENGTH_THETA: f64 = 0.08;
 /// Rows per parallel task: large enough that rayon's overhead vanishes,
@@ -1145,6 +1164,30 @@ struct CgWork {
 pub struct Workspace {
     cg: CgWork,
     levels: Vec<Work>,
+    nested: NestedWork,
+}
+
+/// The vectors of [`Hierarchy::nested_start`] on each level below the
+/// finest: the restricted residual (then the V-cycle's correction), the
+/// correction so far and its residual. Sized on first use, so runs that
+/// never take the nested start never hold them (at 10⁶ unknowns on the
+/// table they are 3 × 0.125 × 10⁶ numbers).
+#[derive(Default)]
+struct NestedWork {
+    rhs: Vec<Vec<f64>>,
+    e: Vec<Vec<f64>>,
+    res: Vec<Vec<f64>>,
+}
+
+impl NestedWork {
+    fn fit(&mut self, coarse_sizes: &[usize]) {
+        for v in [&mut self.rhs, &mut self.e, &mut self.res] {
+            v.resize_with(coarse_sizes.len(), Vec::new);
+            for (x, &n) in v.iter_mut().zip(coarse_sizes) {
+                x.resize(n, 0.0);
+            }
+        }
+    }
 }
 
 impl Workspace {
@@ -1362,6 +1405,64 @@ impl Hierarchy {
             work,
         );
     }
+
+    /// e ≈ A⁻¹ r by nested iteration: r restricted to every coarser level,
+    /// one full-multigrid cycle (F-cycle; Trottenberg, Oosterlee & Schüller,
+    /// *Multigrid*, 2001, § 2.6) on the levels below the finest (the
+    /// coarsest solved, then on each level upwards the coarser correction
+    /// interpolated and improved by one V-cycle), and its correction on the
+    /// first coarse level interpolated to the finest. The finest level's
+    /// own V-cycle is left to CG, whose first iteration runs one: the
+    /// smooth part of the error, which a V-cycle from zero leaves to one
+    /// pass of the coarse levels, is solved level by level. `a` is the
+    /// finest operator (read by no level below it); `work` as for
+    /// [`Hierarchy::apply`]. Without coarse levels, the coarsest solve.
+    fn nested_start(
+        &mut self,
+        a: &Csr,
+        (work, nw): (&mut [Work], &mut NestedWork),
+        r: &[f64],
+        e: &mut [f64],
+    ) {
+        let depth = self.levels.len();
+        if depth == 0 {
+            e.copy_from_slice(r);
+            self.coarse.precondition_in_place(e, 1);
+            return;
+        }
+        let sizes = self.sizes();
+        nw.fit(&sizes[1..]);
+        // nw.*[k − 1] belongs to level k
+        self.levels[0].r.spmv(r, &mut nw.rhs[0]);
+        for k in 1..depth {
+            let (done, rest) = nw.rhs.split_at_mut(k);
+            self.levels[k].r.spmv(&done[k - 1], &mut rest[0]);
+        }
+        let coarsest = &mut nw.e[depth - 1];
+        coarsest.copy_from_slice(&nw.rhs[depth - 1]);
+        self.coarse.precondition_in_place(coarsest, 1);
+        // each coarse level k upwards: e_k = P e_(k+1), e_k += V(rhs_k − A_k e_k)
+        for k in (1..depth).rev() {
+            let (above, below) = nw.e.split_at_mut(k);
+            let e_k = &mut above[k - 1];
+            self.levels[k].p.spmv(&below[0], e_k);
+            let (rhs_k, res_k) = (&mut nw.rhs[k - 1], &mut nw.res[k - 1]);
+            residual(&self.levels[k - 1].coarse, rhs_k, e_k, res_k);
+            // rhs_k is read no more: the V-cycle's correction goes there
+            cycle(
+                k,
+                a,
+                &self.levels,
+                &self.smoothers,
+                &mut self.coarse,
+                res_k,
+                rhs_k,
+                &mut work[k..],
+            );
+            add_into(e_k, rhs_k);
+        }
+        self.levels[0].p.spmv(&nw.e[0], e);
+    }
 }
 
 /// The V-cycle from level `l` down, for the right-hand side `b` of level l
@@ -1539,6 +1640,18 @@ pub enum CgFailure {
     NotConverged { iterations: usize, residual: f64 },
 }
 
+/// How [`pcg`] treats its start x.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    /// CG from x as it is: a prediction of the solution (the extrapolated
+    /// next iterate), whose error need not be smooth.
+    AsGiven,
+    /// x is the current iterate, not a prediction (the run's first solve, from the
+    /// input mesh): CG starts from x plus the nested-iteration correction
+    /// of `Hierarchy::nested_start` when [`NESTED_START_ABOVE`] says so.
+    MayNest,
+}
+
 /// When [`pcg`] stops: at ‖r‖ ≤ max(`absolute`, `forcing` ‖r₀‖), with r₀
 /// the residual of the start, or after `max_iterations` without a solution.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -1551,19 +1664,21 @@ pub struct CgStop {
 }
 
 /// Conjugate gradients on A x = b preconditioned by one V-cycle of `h`, from
-/// the warm start `x`, until `stop` says. Returns the iterations used.
-/// `(b, r0)`: the right-hand side and, when the caller formed it in a pass of
-/// its own, the start's residual b − A x (else it is formed here).
+/// the warm start `x`, until `stop` says. Returns the iterations used (the
+/// nested-iteration start, when `start` allows it and it is taken, is not
+/// one of them). `(b, r0)`: the right-hand side and, when the caller formed
+/// it in a pass of its own, the start's residual b − A x (else it is formed
+/// here); `stop`'s forcing term is relative to that residual.
 pub fn pcg(
     a: &Csr,
     h: &mut Hierarchy,
     ws: &mut Workspace,
     (b, r0): (&[f64], Option<&[f64]>),
-    x: &mut [f64],
+    (x, start): (&mut [f64], Start),
     stop: CgStop,
 ) -> Result<usize, CgFailure> {
     ws.fit(&h.sizes());
-    let Workspace { cg, levels } = ws;
+    let Workspace { cg, levels, nested } = ws;
     let CgWork { r, z, p, q } = cg;
     match r0 {
         Some(r0) => r.copy_from_slice(r0),
@@ -1575,6 +1690,18 @@ pub fn pcg(
     if norm <= target {
         return Ok(0);
     }
+    if start == Start::MayNest
+        && norm > NESTED_START_ABOVE * target
+        && stop.absolute >= stop.forcing * norm
+    {
+        // x += e, r −= A e
+        h.nested_start(a, (levels, nested), r, z);
+        a.spmv(z, q);
+        norm = cg_update(x, r, (z, q), 1.0);
+        if norm <= target {
+            return Ok(0);
+        }
+    }
     h.apply(a, levels, r, z);
     p.copy_from_slice(z);
     let mut rz = dot(r, z);
@@ -1583,25 +1710,7 @@ pub fn pcg(
         if !(pq.is_finite() && pq > 0.0 && rz.is_finite() && rz > 0.0) {
             return Err(CgFailure::Breakdown { iteration: it });
         }
-        let alpha = rz / pq;
-        // x += α p, r −= α q and ‖r‖² in one pass, summed by fixed chunks
-        norm = x
-            .par_chunks_mut(CHUNK)
-            .zip(r.par_chunks_mut(CHUNK))
-            .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
-            .map(|((xs, rs), (ps, qs))| {
-                let mut sum = 0.0;
-                for (((xi, ri), pi), qi) in xs.iter_mut().zip(rs.iter_mut()).zip(ps).zip(qs) {
-                    *xi += alpha * pi;
-                    *ri -= alpha * qi;
-                    sum += *ri * *ri;
-                }
-                sum
-            })
-            .collect::<Vec<f64>>()
-            .iter()
-            .sum::<f64>()
-            .sqrt();
+        norm = cg_update(x, r, (p, q), rz / pq);
         if norm <= target {
             return Ok(it);
         }
@@ -1618,6 +1727,27 @@ pub fn pcg(
         iterations: max_iterations,
         residual: norm,
     })
+}
+
+/// x += α p and r −= α q (q = A p) in one pass; returns ‖r‖, summed by
+/// fixed chunks (the same sum on any number of threads).
+fn cg_update(x: &mut [f64], r: &mut [f64], (p, q): (&[f64], &[f64]), alpha: f64) -> f64 {
+    x.par_chunks_mut(CHUNK)
+        .zip(r.par_chunks_mut(CHUNK))
+        .zip(p.par_chunks(CHUNK).zip(q.par_chunks(CHUNK)))
+        .map(|((xs, rs), (ps, qs))| {
+            let mut sum = 0.0;
+            for (((xi, ri), pi), qi) in xs.iter_mut().zip(rs.iter_mut()).zip(ps).zip(qs) {
+                *xi += alpha * pi;
+                *ri -= alpha * qi;
+                sum += *ri * *ri;
+            }
+            sum
+        })
+        .collect::<Vec<f64>>()
+        .iter()
+        .sum::<f64>()
+        .sqrt()
 }
 
 #[cfg(test)]
@@ -1638,7 +1768,14 @@ mod tests {
             forcing: 0.0,
             max_iterations,
         };
-        pcg(a, h, &mut Workspace::default(), (b, None), x, stop)
+        pcg(
+            a,
+            h,
+            &mut Workspace::default(),
+            (b, None),
+            (x, Start::AsGiven),
+            stop,
+        )
     }
 
     /// CG to 1e-10 ‖b‖ from zero on A x = A x*, for a fixed x* of every
@@ -1828,7 +1965,7 @@ mod tests {
                 &mut h,
                 &mut Workspace::default(),
                 (&b, None),
-                &mut x,
+                (&mut x, Start::AsGiven),
                 stop,
             );
             let mut r = vec![0.0; 3600];

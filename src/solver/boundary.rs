@@ -1277,6 +1277,13 @@ impl ReducedSystem {
             let mut failure = None;
             // the warm start's residual holds for the first attempt only
             let residuals = r0.take();
+            // the run's first solve starts from the input mesh, not from a
+            // prediction: its error is the whole first step, smooth
+            let cg_start = if self.stats.cg_solves == 0 {
+                amg::Start::MayNest
+            } else {
+                amg::Start::AsGiven
+            };
             for k in 0..self.coords.len() {
                 let cols = k * m..(k + 1) * m;
                 let b = &self.rhs[cols.clone()];
@@ -1291,7 +1298,7 @@ impl ReducedSystem {
                     forcing: MG_FORCING,
                     max_iterations: self.mg_max_iterations,
                 };
-                match amg::pcg(matrix, h, ws, (b, r0), &mut x[cols], stop) {
+                match amg::pcg(matrix, h, ws, (b, r0), (&mut x[cols], cg_start), stop) {
                     Ok(u) => {
                         used = used.max(u);
                         self.stats.cg_solves += 1;
@@ -1489,6 +1496,61 @@ mod tests {
                 pairs > 0,
                 surface.periodic() != [false, false],
                 "{surface:?}"
+            );
+        }
+    }
+
+    /// The run's first multigrid solve starts from the input mesh, whose
+    /// error is the whole first step: it takes the nested-iteration start
+    /// of [`amg::Hierarchy`], and CG needs fewer iterations than from the
+    /// input itself, to the same tolerance (the table 257², the first
+    /// Picard iteration's u- and v-systems: 5 and 5 against 6 and 6; a
+    /// wrong interpolation or sign in the start costs CG iterations).
+    #[test]
+    fn first_multigrid_solve_takes_the_nested_start() {
+        let surface = Builtin::Table;
+        let mesh = generate::structured(&surface.domain(), 257, 257).unwrap();
+        let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
+        asm.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &surface, &euclidean())
+            .unwrap();
+        let (constraints, mut systems) =
+            sliding_systems_with(&asm, &mesh, surface, LinearSolver::Multigrid);
+        let mut out = mesh.uv.clone();
+        let mut ws = Workspace::default();
+        for sys in &mut systems {
+            let fixed = &constraints.fixed[sys.coords[0]];
+            sys.solve(&asm, fixed, 0.002, &mesh.uv, &mut out, &mut ws)
+                .unwrap();
+            let (m, c) = (sys.unknowns(), sys.coords[0]);
+            assert_eq!(sys.coords.len(), 1);
+            // the same system again from the input, with and without the start
+            let mut counts = vec![];
+            for start in [amg::Start::MayNest, amg::Start::AsGiven] {
+                let mut x: Vec<f64> = (0..m)
+                    .map(|ii| mesh.uv[sys.nodes[sys.node_start[ii]]][c])
+                    .collect();
+                let b = &sys.rhs[..m];
+                let stop = amg::CgStop {
+                    absolute: MG_RTOL * dot(b, b).sqrt(),
+                    forcing: MG_FORCING,
+                    max_iterations: MG_MAX_ITERATIONS,
+                };
+                let mut h = Hierarchy::build(&sys.matrix, false).unwrap();
+                let ws = &mut amg::Workspace::default();
+                counts.push(
+                    amg::pcg(&sys.matrix, &mut h, ws, (b, None), (&mut x, start), stop).unwrap(),
+                );
+                for (ii, xi) in x.iter().enumerate() {
+                    let got = out[sys.nodes[sys.node_start[ii]]][c];
+                    assert!((xi - got).abs() < 1e-9, "{xi} against {got}");
+                }
+            }
+            assert!(counts[0] < counts[1], "{counts:?}");
+            // the solve itself took it (with K's estimate of ρ, as the runs do)
+            assert!(
+                sys.stats.cg_iterations < counts[1],
+                "{} against {counts:?}",
+                sys.stats.cg_iterations
             );
         }
     }
