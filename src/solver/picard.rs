@@ -861,8 +861,9 @@ mod tests {
     /// What the default path's multigrid costs above the direct path's
     /// size, as counts (not times): each system's hierarchy is set up once
     /// and kept, and CG stays within a few iterations a solve. Measured
-    /// (release, 2 threads): the table 201² over 8 iterations 56 CG
-    /// iterations in 16 solves (3.5 a solve, 4.5 on 81², 2.75 on 317²); the
+    /// (release, 2 threads): the table 201² over 8 iterations 55 CG
+    /// iterations in 16 solves (3.4 a solve, 4.5 on 81², 2.6 on 317²; 56,
+    /// 72 and 44 before the first solve's nested-iteration start); the
     /// corkscrew's `delaunay:40000:1` over 4 iterations 89 in 8 (11.1 a
     /// solve). Before the smoother's interval [ρ/5, ρ] of
     /// [`super::super::amg::CHEBYSHEV_LOWER`] (pyamg's [ρ/30, ρ]) they were
