@@ -1373,6 +1373,18 @@ mod tests {
         }
     }
 
+    /// The table's structured nu × nv grid and its assembly with the
+    /// Euclidean target metric at the grid itself (the first iteration's K
+    /// and f of a run from that grid).
+    fn table_grid_assembly(nu: usize, nv: usize) -> (Mesh, Assembly) {
+        let surface = Builtin::Table;
+        let mesh = generate::structured(&surface.domain(), nu, nv).unwrap();
+        let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
+        asm.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &surface, &euclidean())
+            .unwrap();
+        (mesh, asm)
+    }
+
     /// The sliding boundary's constraints on `mesh`, and each coordinate's
     /// reduced system (direct path) of `asm`.
     fn sliding_systems(
@@ -1509,10 +1521,7 @@ mod tests {
     #[test]
     fn first_multigrid_solve_takes_the_nested_start() {
         let surface = Builtin::Table;
-        let mesh = generate::structured(&surface.domain(), 257, 257).unwrap();
-        let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
-        asm.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &surface, &euclidean())
-            .unwrap();
+        let (mesh, asm) = table_grid_assembly(257, 257);
         let (constraints, mut systems) =
             sliding_systems_with(&asm, &mesh, surface, LinearSolver::Multigrid);
         let mut out = mesh.uv.clone();
@@ -1560,10 +1569,7 @@ mod tests {
     #[test]
     fn failed_multigrid_solve_falls_back_to_cholesky() {
         let surface = Builtin::Table;
-        let mesh = generate::structured(&surface.domain(), 41, 33).unwrap();
-        let mut asm = Assembly::new(&mesh, Quadrature::Gauss2);
-        asm.assemble(&mesh.cells, &mesh.uv, &mesh.uv, &surface, &euclidean())
-            .unwrap();
+        let (mesh, asm) = table_grid_assembly(41, 33);
         let solve = |solver, max_iterations| {
             let (constraints, mut systems) = sliding_systems_with(&asm, &mesh, surface, solver);
             let mut out = mesh.uv.clone();
