@@ -11,9 +11,12 @@
 
 mod common;
 
+use std::sync::Arc;
+
 use beltrami::solver::mesh::Topology;
+use beltrami::solver::ordering::NodeOrder;
 use beltrami::solver::picard::{Step, Stepper};
-use beltrami::solver::{LinearSolver, Params, quality};
+use beltrami::solver::{LinearSolver, Mesh, Params, quality};
 use common::{Case, cases, surface};
 use divan::{Bencher, black_box};
 
@@ -30,9 +33,16 @@ fn par() -> faer::Par {
 }
 
 /// Builds the stepper of a case and hands it to `f` (the mesh and params
-/// outlive it).
+/// outlive it). The mesh is in the numbering the solver works in: `adapt`
+/// renumbers a poorly numbered mesh before its setup
+/// ([`NodeOrder`], a Hilbert order), and so does this, or the random
+/// Delaunay meshes would lose to cache misses that a run does not have.
 fn with_stepper(case: &Case, f: impl FnOnce(&mut Stepper<'_>)) {
     let mesh = case.mesh();
+    let mesh = match NodeOrder::of(&mesh) {
+        Some(order) => Arc::new(order.apply(Mesh::clone(&mesh))),
+        None => mesh,
+    };
     let params = Params::default();
     let topology = Topology::build(&mesh).expect("a valid benchmark mesh");
     let mut s = Stepper::new(
