@@ -21,6 +21,11 @@ exactly):
   fixed, at the even ones and the last of a direction whose ends are free),
   the coarse operators the Galerkin products Pᵀ A P.
 - ``sa``: pyamg's smoothed aggregation (its defaults otherwise).
+- ``sa_shared_p``: one smoothed-aggregation prolongator for both systems:
+  pyamg's finest P of K on the union of the two free sets (every node but
+  the corners), its rows restricted to the system's unknowns, then the
+  system's own Galerkin product and pyamg's smoothed aggregation below it
+  (one setup of the finest level for two systems).
 
 For each: CG iterations to ‖r‖ ≤ 1e-10 ‖b‖ (beltrami's MG_RTOL) from the
 current nodes, as the first iteration of a run solves; the same from the
@@ -137,6 +142,15 @@ def full_multigrid(ml, r):
     return e
 
 
+def with_finest_prolongator(a, p):
+    """A hierarchy for a with the given finest P, smoothed aggregation below it."""
+    level = MultilevelSolver.Level()
+    level.A, level.P = a, p.tocsr()
+    level.R = level.P.T.tocsr()
+    below = pyamg.smoothed_aggregation_solver((level.R @ a @ level.P).tocsr(), max_coarse=MAX_COARSE)
+    return MultilevelSolver([level] + list(below.levels), coarse_solver="splu")
+
+
 def multiply_adds(a, b):
     """Multiply-adds of the sparse product a @ b: Σ over a's entries (i, k) of nnz(b's row k)."""
     return int(np.diff(b.tocsr().indptr)[a.tocsr().indices].sum())
@@ -181,6 +195,9 @@ def main(argv):
     k, rhs = picard.assemble(prob, uv, prob.reference(uv))
     # (sub-grid rows, columns, ends of a row fixed?, ends of a column fixed?)
     shapes = [(nu - 2, nv, True, False), (nu, nv - 2, False, True)]
+    union = ~prob.fixed[0] | ~prob.fixed[1]
+    k_union = k[union][:, union].tocsr()
+    p_union = pyamg.smoothed_aggregation_solver(k_union, max_coarse=MAX_COARSE).levels[0].P.tocsr()
     for c, (ni, nj, fixed_i, fixed_j) in enumerate(shapes):
         fixed = prob.fixed[c]
         free = ~fixed
@@ -189,9 +206,12 @@ def main(argv):
         b = -picard.LAMBDA2 * rhs[free, c] - kf[:, fixed] @ uv[fixed, c]
         x0 = uv[free, c].copy()
         assert a.shape[0] == ni * nj
+        # the system's unknowns among the union's, in the union's numbering
+        rows = np.flatnonzero(free[union])
         for name, ml in (
             ("gmg", geometric(a, ni, nj, fixed_i, fixed_j)),
             ("sa", pyamg.smoothed_aggregation_solver(a, max_coarse=MAX_COARSE)),
+            ("sa_shared_p", with_finest_prolongator(a, p_union[rows])),
         ):
             row = measure(name, with_beltrami_smoother(ml), a, b, x0)
             print(json.dumps({"nodes": nu * nv, "after": args.iterations, "system": "uv"[c], **row}))
