@@ -59,6 +59,7 @@ use crate::solver::mesh::{Cell, Mesh, RawCell};
 use crate::solver::metric::unit_normal;
 use crate::solver::quality::CellQuality;
 use crate::solver::surface::{Domain, Surface};
+use crate::solver::vec3::{dist2, dot, normalised, sub};
 
 /// Where the (u, v) of each vertex comes from.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -969,19 +970,6 @@ const GRID: usize = 64;
 const STARTS: usize = 3;
 const MAX_ITERATIONS: usize = 100;
 
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn dist2(a: [f64; 3], b: [f64; 3]) -> f64 {
-    let d = sub(a, b);
-    dot(d, d)
-}
-
 /// Finds the (u, v) of the surface point nearest to a point in space.
 struct Projector<'a> {
     surface: &'a dyn Surface,
@@ -1258,11 +1246,6 @@ fn node_colours(mesh: &Mesh, quality: &[CellQuality]) -> Vec<[u8; 4]> {
         .collect()
 }
 
-fn normalised(n: [f64; 3]) -> Option<[f64; 3]> {
-    let len = dot(n, n).sqrt();
-    (len > 0.0 && len.is_finite()).then(|| n.map(|c| c / len))
-}
-
 /// Positions and unit normals of every node. Where the surface's normal is
 /// not defined (x_u × x_v = 0, as at the apex of a cone) the node takes the
 /// mean of the surface's normals a little way into each of its cells, and
@@ -1515,15 +1498,8 @@ mod tests {
     use crate::solver::generate::{self, Diagonal, SplitMix64};
     use crate::solver::quality;
     use crate::solver::surface::Builtin;
+    use crate::solver::vec3::cross;
     use serde_json::{Value, json};
-
-    fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-        [
-            a[1] * b[2] - a[2] * b[1],
-            a[2] * b[0] - a[0] * b[2],
-            a[0] * b[1] - a[1] * b[0],
-        ]
-    }
 
     const NO_LIMITS: GltfLimits = GltfLimits {
         max_vertices: usize::MAX,

@@ -35,6 +35,7 @@ use std::str::FromStr;
 
 use crate::solver::metric::gaussian_curvature_at_nodes;
 use crate::solver::quality::{self, QualitySummary};
+use crate::solver::vec3::{cross, dot, sub};
 use crate::solver::{Mesh, Surface};
 use scene::{Frame, Rgb, Scene, Shape};
 
@@ -451,22 +452,6 @@ fn camera() -> ([f64; 3], [f64; 3], [f64; 3]) {
     let right = [-az.sin(), az.cos(), 0.0];
     let up = [-el.sin() * az.cos(), -el.sin() * az.sin(), el.cos()];
     (d, right, up)
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
 }
 
 fn draw_surface(

@@ -10,20 +10,7 @@
 //! - Gaussian curvature K = (LN − M²)/h from the second fundamental form.
 
 use super::surface::{Jet, Surface};
-
-#[inline]
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-#[inline]
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
+use super::vec3::{cross, dot};
 
 /// h_uu, h_uv, h_vv and h = h_uu h_vv − h_uv² at one point (Eq. 13).
 #[derive(Clone, Copy, Debug, PartialEq)]

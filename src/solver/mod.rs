@@ -20,6 +20,7 @@ pub mod quality;
 pub mod surface;
 pub mod target_metric;
 mod trig;
+pub(crate) mod vec3;
 
 use serde::{Deserialize, Serialize};
 

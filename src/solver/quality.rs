@@ -19,6 +19,7 @@ use serde::{Deserialize, Serialize};
 use super::mesh::{Cell, signed_area};
 use super::surface::Surface;
 use super::trig::acos_lanes;
+use super::vec3::{dot, norm, sub};
 
 /// Cells per chunk of the deterministic parallel sums.
 const CHUNK: usize = 4096;
@@ -74,16 +75,6 @@ pub fn positions_into(surface: &dyn Surface, uv: &[[f64; 2]], out: &mut Vec<[f64
         .for_each(|(o, p)| surface.positions(p, o));
 }
 
-#[inline]
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-#[inline]
-fn norm(a: [f64; 3]) -> f64 {
-    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
-}
-
 /// The arc cosine of every corner angle: musl's (the `libm` crate), within
 /// 1 ulp like glibc's but about a fifth faster on these arguments (no
 /// rounding-mode save and restore). The per-iteration quality takes one a
@@ -105,11 +96,6 @@ pub fn corner_angle_deg(p: [f64; 3], q: [f64; 3], r: [f64; 3]) -> Option<f64> {
     }
     let c = (e1[0] * e2[0] + e1[1] * e2[1] + e1[2] * e2[2]) / (n1 * n2);
     Some(acos(c.clamp(-1.0, 1.0)).to_degrees())
-}
-
-#[inline]
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
 /// The corner angles of a cell in degrees, in the order of
