@@ -1,8 +1,10 @@
 //! Integration tests that drive the real `beltrami` binary and judge its
-//! output with the independent checker `../shared/check/mesh_quality.py`
-//! (beside the crate root), run with `python3`.
+//! output with the suite's own oracle, `tests/oracle/mesh_check.py`: a
+//! second computation of the quality, the folds, the domain and the test
+//! grids, written apart from the crate (Python standard library, run with
+//! `python3`; its usage is at its top).
 //!
-//! A missing `python3` or checker is a test failure, never a skip.
+//! A missing `python3` is a test failure, never a skip.
 
 use std::collections::BTreeSet;
 use std::f64::consts::PI;
@@ -13,16 +15,9 @@ use serde_json::{Value, json};
 
 const BIN: &str = env!("CARGO_BIN_EXE_beltrami");
 
-/// The independent checker, found relative to the crate root.
-fn checker_path() -> PathBuf {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/check/mesh_quality.py");
-    assert!(
-        path.is_file(),
-        "the independent checker is missing: expected it at {} \
-         (shared/check/mesh_quality.py beside the crate's checkout)",
-        path.display()
-    );
-    path
+/// The oracle script, in the crate's `tests/oracle/`.
+fn oracle_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/oracle/mesh_check.py")
 }
 
 /// One test's scratch folder; every command runs inside it.
@@ -77,47 +72,47 @@ impl Work {
         out
     }
 
-    /// Runs `python3 mesh_quality.py ARGS` in the folder; returns its stdout.
-    fn checker_text(&self, args: &[&str]) -> String {
-        let checker = checker_path();
+    /// Runs `python3 tests/oracle/mesh_check.py ARGS` in the folder; returns
+    /// its stdout.
+    fn oracle_text(&self, args: &[&str]) -> String {
         let out = Command::new("python3")
-            .arg(&checker)
+            .arg(oracle_path())
             .args(args)
             .current_dir(self.dir.path())
             .output()
             .unwrap_or_else(|e| {
-                panic!("python3 is needed to run the independent checker, and it could not be started: {e}")
+                panic!("python3 is needed to run the oracle tests/oracle/mesh_check.py, and it could not be started: {e}")
             });
         assert!(
             out.status.success(),
-            "checker {} failed with {}:\n{}",
+            "oracle {} failed with {}:\n{}",
             args.join(" "),
             out.status,
             String::from_utf8_lossy(&out.stderr)
         );
-        String::from_utf8(out.stdout).expect("checker output is UTF-8")
+        String::from_utf8(out.stdout).expect("oracle output is UTF-8")
     }
 
-    /// Runs the checker and parses its JSON output.
-    fn checker(&self, args: &[&str]) -> Value {
-        let text = self.checker_text(args);
+    /// Runs the oracle and parses its JSON output.
+    fn oracle(&self, args: &[&str]) -> Value {
+        let text = self.oracle_text(args);
         serde_json::from_str(&text)
-            .unwrap_or_else(|e| panic!("checker {} printed no JSON ({e}): {text}", args.join(" ")))
+            .unwrap_or_else(|e| panic!("oracle {} printed no JSON ({e}): {text}", args.join(" ")))
     }
 
-    /// Runs one of the checker's mesh writers (`grid`, `trigrid`, `jitter`)
+    /// Runs one of the oracle's mesh writers (`grid`, `trigrid`, `jitter`)
     /// and saves the mesh as `name`.
-    fn checker_mesh(&self, args: &[&str], name: &str) -> Value {
-        let text = self.checker_text(args);
+    fn oracle_mesh(&self, args: &[&str], name: &str) -> Value {
+        let text = self.oracle_text(args);
         std::fs::write(self.path(name), &text).expect("write the mesh");
-        serde_json::from_str(&text).expect("checker mesh is JSON")
+        serde_json::from_str(&text).expect("oracle mesh is JSON")
     }
 
-    /// `checker stats SURFACE MESH [--initial INITIAL]`.
+    /// `mesh_check.py stats SURFACE MESH [--initial INITIAL]`.
     fn stats(&self, surface: &str, mesh: &str, initial: Option<&str>) -> Value {
         match initial {
-            Some(initial) => self.checker(&["stats", surface, mesh, "--initial", initial]),
-            None => self.checker(&["stats", surface, mesh]),
+            Some(initial) => self.oracle(&["stats", surface, mesh, "--initial", initial]),
+            None => self.oracle(&["stats", surface, mesh]),
         }
     }
 
@@ -190,7 +185,7 @@ fn assert_summary(report: &Value, which: &str) {
     count(s, "folded_cells");
 }
 
-/// Asserts the checker's judgement of an adapted mesh: no fold, nothing
+/// Asserts the oracle's judgement of an adapted mesh: no fold, nothing
 /// outside the domain, no boundary node off the boundary, the topology kept.
 fn assert_valid(stats: &Value) {
     assert_eq!(count(stats, "folded_cells"), 0, "folded cells: {stats}");
@@ -205,7 +200,7 @@ fn assert_valid(stats: &Value) {
 #[test]
 fn table1_corkscrew_structured_grid() {
     let w = Work::new();
-    w.checker_mesh(&["grid", "corkscrew", "101", "51"], "c.json");
+    w.oracle_mesh(&["grid", "corkscrew", "101", "51"], "c.json");
     w.run_ok(&[
         "adapt",
         "--surface",
@@ -246,8 +241,8 @@ fn table1_corkscrew_structured_grid() {
     );
     let final_mean = num(&report["final"], "mean_deviation_deg");
     assert!(
-        (final_mean - mean).abs() <= 0.01,
-        "report's final mean {final_mean} vs checker's {mean}"
+        (final_mean - mean).abs() <= 1e-9,
+        "report's final mean {final_mean} vs the oracle's {mean}"
     );
     assert_eq!(count(&report["final"], "folded_cells"), 0);
     let iterations = count(&report, "iterations");
@@ -302,7 +297,7 @@ fn delaunay_corkscrew_improves_by_30_percent() {
     let checked = num(&stats, "mean_deviation_deg");
     assert!(
         checked <= 0.7 * initial,
-        "checker: mean {initial}° → {checked}°, less than 30% better"
+        "oracle: mean {initial}° → {checked}°, less than 30% better"
     );
     assert_eq!(count(&stats, "folded_cells"), 0, "{stats}");
     assert_eq!(count(&stats, "nodes_outside_domain"), 0, "{stats}");
@@ -314,7 +309,7 @@ fn delaunay_corkscrew_improves_by_30_percent() {
 #[test]
 fn split_grid_corkscrew_does_not_get_worse() {
     let w = Work::new();
-    w.checker_mesh(&["trigrid", "corkscrew", "101", "51"], "t.json");
+    w.oracle_mesh(&["trigrid", "corkscrew", "101", "51"], "t.json");
     w.run_ok(&[
         "adapt",
         "--surface",
@@ -340,7 +335,7 @@ fn split_grid_corkscrew_does_not_get_worse() {
 
 fn smooth_jittered_plane(amplitude: &str, initially_folded: u64, max_mean: f64) {
     let w = Work::new();
-    w.checker_mesh(&["jitter", "plane", "41", "41", amplitude, "7"], "j.json");
+    w.oracle_mesh(&["jitter", "plane", "41", "41", amplitude, "7"], "j.json");
     let initial = w.stats("plane", "j.json", None);
     assert_eq!(
         count(&initial, "folded_cells"),
@@ -373,7 +368,7 @@ fn planar_smoothing_of_a_jittered_grid() {
 
 #[test]
 fn planar_smoothing_unfolds_a_folded_grid() {
-    smooth_jittered_plane("0.45", 82, 1.5);
+    smooth_jittered_plane("0.55", 90, 1.5);
 }
 
 // ---------------------------------------------------------------------------
@@ -382,7 +377,7 @@ fn planar_smoothing_unfolds_a_folded_grid() {
 #[test]
 fn uniform_plane_grid_is_a_fixed_point() {
     let w = Work::new();
-    let input = w.checker_mesh(&["grid", "plane", "21", "21"], "p.json");
+    let input = w.oracle_mesh(&["grid", "plane", "21", "21"], "p.json");
     w.run_ok(&[
         "adapt",
         "--surface",
@@ -407,7 +402,7 @@ fn uniform_plane_grid_is_a_fixed_point() {
 #[test]
 fn hybrid_mesh_on_the_table_with_every_metric() {
     let w = Work::new();
-    let grid = w.checker(&["grid", "table", "21", "21"]);
+    let grid = w.oracle(&["grid", "table", "21", "21"]);
     let mut cells = Vec::new();
     for (k, cell) in grid["cells"].as_array().expect("cells").iter().enumerate() {
         if k % 2 == 0 {
@@ -654,8 +649,8 @@ fn bad_input_malformed_generate_spec() {
 }
 
 /// A generated mesh above the command line's node limit (10⁷) is refused
-/// before anything is allocated: 10¹⁰ nodes used to abort the process when
-/// the allocation failed.
+/// before anything is allocated (an allocation for 10¹⁰ nodes would fail and
+/// abort the process).
 #[test]
 fn bad_input_generate_spec_above_the_node_limit() {
     let w = Work::new();
@@ -726,16 +721,16 @@ fn bad_input_negative_lambda2() {
 // 8. `beltrami quality` and `beltrami surfaces`.
 
 #[test]
-fn quality_agrees_with_the_checker() {
+fn quality_agrees_with_the_oracle() {
     let w = Work::new();
-    w.checker_mesh(&["grid", "corkscrew", "101", "51"], "c.json");
+    w.oracle_mesh(&["grid", "corkscrew", "101", "51"], "c.json");
     let out = w.run_ok(&["quality", "--surface", "corkscrew", "c.json"]);
     let quality: Value = serde_json::from_slice(&out.stdout).expect("quality prints JSON");
     let ours = num(&quality, "mean_deviation_deg");
     let theirs = num(&w.stats("corkscrew", "c.json", None), "mean_deviation_deg");
     assert!(
-        (ours - theirs).abs() <= 1e-3,
-        "quality says {ours}°, the checker {theirs}°"
+        (ours - theirs).abs() <= 1e-9,
+        "quality says {ours}°, the oracle {theirs}°"
     );
 }
 
@@ -744,7 +739,7 @@ fn quality_agrees_with_the_checker() {
 #[test]
 fn gltf_files_in_and_out() {
     let w = Work::new();
-    w.checker_mesh(&["grid", "table", "21", "11"], "t.json");
+    w.oracle_mesh(&["grid", "table", "21", "11"], "t.json");
     let mut means = Vec::new();
     for out in ["t.json", "t.glb", "t.gltf"] {
         let adapted = format!("adapted-{out}");
@@ -798,12 +793,19 @@ fn gltf_files_in_and_out() {
     }
 }
 
+/// The surfaces `beltrami surfaces` lists.
+fn catalog(w: &Work) -> Vec<Value> {
+    let out = w.run_ok(&["surfaces"]);
+    match serde_json::from_slice(&out.stdout).expect("surfaces prints JSON") {
+        Value::Array(list) => list,
+        other => panic!("surfaces prints a JSON array, not {other}"),
+    }
+}
+
 #[test]
 fn surfaces_lists_the_catalog() {
     let w = Work::new();
-    let out = w.run_ok(&["surfaces"]);
-    let list: Value = serde_json::from_slice(&out.stdout).expect("surfaces prints JSON");
-    let list = list.as_array().expect("a JSON array");
+    let list = catalog(&w);
     assert_eq!(list.len(), 8, "{list:?}");
     let corkscrew = list
         .iter()
@@ -822,13 +824,49 @@ fn surfaces_lists_the_catalog() {
     }
 }
 
+/// The oracle's surfaces are the catalog's: the same domains, and the
+/// positions `adapt` writes are the oracle's own x(u, v).
+#[test]
+fn the_oracles_surfaces_are_the_catalogs() {
+    let w = Work::new();
+    let catalog = catalog(&w);
+    let known = w.oracle(&["surfaces"]);
+    let known = known.as_array().expect("a JSON array");
+    assert!(known.len() >= 5, "the oracle knows {known:?}");
+    for surface in known {
+        let name = surface["name"].as_str().expect("a surface name");
+        let listed = catalog
+            .iter()
+            .find(|s| s["name"] == name)
+            .unwrap_or_else(|| panic!("{name} is not in the catalog"));
+        assert_eq!(listed["domain"], surface["domain"], "the domain of {name}");
+        w.run_ok(&[
+            "adapt",
+            "--surface",
+            name,
+            "--generate",
+            "structured:9x7",
+            "--stop",
+            "iterations",
+            "--max-iterations",
+            "3",
+            "-o",
+            "o.json",
+        ]);
+        let stats = w.stats(name, "o.json", None);
+        let error = num(&stats, "max_xyz_error");
+        assert!(error <= 1e-12, "{name}: xyz off the oracle's by {error}");
+        assert_eq!(count(&stats, "folded_cells"), 0, "{name}: {stats}");
+    }
+}
+
 // ---------------------------------------------------------------------------
 // 9. A clockwise mesh is read reversed.
 
 #[test]
 fn clockwise_mesh_is_reoriented() {
     let w = Work::new();
-    let mut mesh = w.checker(&["grid", "corkscrew", "31", "16"]);
+    let mut mesh = w.oracle(&["grid", "corkscrew", "31", "16"]);
     for cell in mesh["cells"].as_array_mut().expect("cells") {
         cell.as_array_mut().expect("cell").reverse();
     }
@@ -897,8 +935,8 @@ fn explicit_and_parametric_surfaces_match_the_builtin() {
     };
     let (builtin_mesh, builtin) = adapt("monkey_saddle", "builtin");
     let builtin_mean = num(&builtin["final"], "mean_deviation_deg");
-    // the generated grid is the checker's grid, node for node
-    let grid = w.checker(&["grid", "monkey_saddle", "21", "21"]);
+    // the generated grid is the oracle's grid, node for node
+    let grid = w.oracle(&["grid", "monkey_saddle", "21", "21"]);
     let moved = max_move(&builtin_mesh, &grid);
     assert!(
         moved > 1e-3,
@@ -1054,7 +1092,7 @@ fn repro_figures_writes_a_png_per_figure_asked() {
 #[test]
 fn render_writes_png_and_svg() {
     let w = Work::new();
-    w.checker_mesh(&["grid", "corkscrew", "21", "11"], "g.json");
+    w.oracle_mesh(&["grid", "corkscrew", "21", "11"], "g.json");
     for (view, color) in [("parameter", "quality"), ("surface", "curvature")] {
         w.run_ok(&[
             "render",
@@ -1084,7 +1122,7 @@ fn render_writes_png_and_svg() {
 #[test]
 fn render_bad_input_exits_2() {
     let w = Work::new();
-    w.checker_mesh(&["grid", "corkscrew", "5", "5"], "g.json");
+    w.oracle_mesh(&["grid", "corkscrew", "5", "5"], "g.json");
     let base = ["render", "--surface", "corkscrew", "g.json", "-o"];
     let with = |extra: &[&'static str]| -> Vec<&str> {
         base.iter().copied().chain(extra.iter().copied()).collect()

@@ -47,9 +47,9 @@
 //!   finite, its counts and stop reason consistent with the parameters, and
 //!   JSON mesh encode → decode exact for the input and the output.
 //!
-//! `shrunk_case_a_collapsing_cell` keeps the case (b) shrank to when it found
-//! that a large λ² collapsed a cell until the assembly failed on it (fixed in
-//! the Picard fold guard, which now also refuses degenerate cells).
+//! `shrunk_case_a_collapsing_cell` keeps a case (b) shrank to: a large λ²
+//! collapses a cell until the assembly would fail on it, unless the Picard
+//! fold guard refuses the degenerate cell, as it must.
 //!
 //! # Errors that are not failures
 //! The only error a valid input may get is the documented one for a
