@@ -31,7 +31,10 @@ macro_rules! on_both_stores {
             $(
                 #[test]
                 fn $name() {
-                    super::$name(super::Store::Postgres);
+                    let test = concat!(module_path!(), "::", stringify!($name));
+                    if super::common::postgres_reachable(test) {
+                        super::$name(super::Store::Postgres);
+                    }
                 }
             )*
         }
@@ -256,6 +259,13 @@ fn sigterm_hands_the_running_job_back_and_exits(store: Store) {
 /// once; a worker answers only health and metrics.
 #[test]
 fn an_api_node_and_two_worker_processes_share_a_postgres_store() {
+    let test = concat!(
+        module_path!(),
+        "::an_api_node_and_two_worker_processes_share_a_postgres_store"
+    );
+    if !common::postgres_reachable(test) {
+        return;
+    }
     let dir = tempfile::tempdir().unwrap();
     let backing = Backing::new(Store::Postgres);
     let mut api = launch("serve", &dir.path().join("api"), &backing, "0");

@@ -27,7 +27,10 @@ macro_rules! on_both_stores {
             $(
                 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
                 async fn $name() {
-                    super::$name(super::Store::Postgres).await;
+                    let test = concat!(module_path!(), "::", stringify!($name));
+                    if super::common::postgres_reachable(test) {
+                        super::$name(super::Store::Postgres).await;
+                    }
                 }
             )*
         }
