@@ -308,7 +308,7 @@ impl<'a> Stepper<'a> {
             &domain,
             surface.periodic(),
         );
-        let seams = Seams::from_twins(&constraints.twin, &mesh.uv);
+        let seams = Seams::new(mesh, &topology, &domain, surface.periodic());
         topology.forget_edges();
         let asm = Assembly::new(mesh, params.quadrature);
         // one system for both coordinates when their Dirichlet sets agree

@@ -17,7 +17,8 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::mesh::Topology;
+use super::mesh::{Mesh, Topology};
+use super::surface::Domain;
 
 /// The reference element a target metric is built from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -67,49 +68,152 @@ impl TargetMetric {
     }
 }
 
-/// The pairs of nodes that are one point of the surface across a periodic
-/// seam (u = u0 ~ u1, or v = v0 ~ v1): on the surface such a node is an
-/// interior node, whose neighbours lie on both sides of the seam.
+/// The nodes that are one point of the surface across periodic seams
+/// (u = u0 ~ u1, v = v0 ~ v1): a seam class. On the surface such a point is
+/// an interior point, whose neighbours lie on every side of the seams; a
+/// class that also lies on an edge of the domain that is not periodic (a
+/// corner of a cylinder's band) is a boundary point of the surface.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Seams {
-    /// `partner[i]`: the node across the seam (i itself when there is none).
-    partner: Vec<usize>,
-    /// What to add to the partner side's (u, v) to bring it to node i's side
-    /// (± the period in the seam's direction).
-    shift: Vec<[f64; 2]>,
+    /// `class[i]`: the index in `classes` of node i's seam class, or
+    /// [`Seams::NONE`] for a node that is on no seam.
+    class: Vec<usize>,
+    /// The members of each class, in node order (two, or four at a corner
+    /// where two seams meet).
+    classes: Vec<Vec<usize>>,
+    /// Whether each class is an interior point of the surface.
+    interior: Vec<bool>,
+    /// The periods in u and v (0 where the surface is not periodic).
+    period: [f64; 2],
 }
 
 impl Seams {
-    /// No seams (a surface without periodic directions, or fixed boundaries).
+    const NONE: usize = usize::MAX;
+
+    /// No seams (a surface without periodic directions).
     pub fn none(n: usize) -> Seams {
         Seams {
-            partner: (0..n).collect(),
-            shift: vec![[0.0; 2]; n],
+            class: vec![Seams::NONE; n],
+            classes: Vec::new(),
+            interior: Vec::new(),
+            period: [0.0; 2],
         }
     }
 
-    /// The pairs of the boundary constraints' shared unknowns: `twin[c][i] = t`
-    /// (t ≠ i) ties coordinate c of i to t's across a seam in the other
-    /// direction 1 − c.
-    pub fn from_twins(twin: &[Vec<usize>; 2], uv: &[[f64; 2]]) -> Seams {
-        let mut seams = Seams::none(uv.len());
-        for (tied, twins) in twin.iter().enumerate() {
-            let dir = 1 - tied;
-            for (i, &t) in twins.iter().enumerate() {
-                if t != i {
-                    seams.partner[i] = t;
-                    seams.partner[t] = i;
-                    seams.shift[i][dir] = uv[i][dir] - uv[t][dir];
-                    seams.shift[t][dir] = uv[t][dir] - uv[i][dir];
+    /// The seam classes of a mesh on a surface periodic in the directions
+    /// `periodic`: boundary nodes on opposite periodic edges of the domain
+    /// whose other coordinate agrees within the domain's tolerance are one
+    /// point of the surface.
+    pub fn new(mesh: &Mesh, topology: &Topology, domain: &Domain, periodic: [bool; 2]) -> Seams {
+        let n = mesh.uv.len();
+        let mut seams = Seams::none(n);
+        if !periodic[0] && !periodic[1] {
+            return seams;
+        }
+        seams.period = [
+            if periodic[0] { domain.width() } else { 0.0 },
+            if periodic[1] { domain.height() } else { 0.0 },
+        ];
+        let edges = topology.domain_edges(mesh, domain);
+        // union-find over the pairs across each seam
+        let mut parent: Vec<usize> = (0..n).collect();
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let tol = domain.tolerance();
+        for (dir, &is_periodic) in periodic.iter().enumerate() {
+            if !is_periodic {
+                continue;
+            }
+            let along = 1 - dir;
+            let side = |max: bool| -> Vec<usize> {
+                let mut v: Vec<usize> = (0..n)
+                    .filter(|&i| {
+                        let e = edges[i];
+                        match (dir, max) {
+                            (0, false) => e.u_min,
+                            (0, true) => e.u_max,
+                            (_, false) => e.v_min,
+                            (_, true) => e.v_max,
+                        }
+                    })
+                    .collect();
+                v.sort_by(|&a, &b| mesh.uv[a][along].total_cmp(&mesh.uv[b][along]));
+                v
+            };
+            let (lo, hi) = (side(false), side(true));
+            let (mut a, mut b) = (0, 0);
+            while a < lo.len() && b < hi.len() {
+                let (x, y) = (mesh.uv[lo[a]][along], mesh.uv[hi[b]][along]);
+                if (x - y).abs() <= tol {
+                    let (ra, rb) = (root(&mut parent, lo[a]), root(&mut parent, hi[b]));
+                    parent[ra.max(rb)] = ra.min(rb);
+                    a += 1;
+                    b += 1;
+                } else if x < y {
+                    a += 1;
+                } else {
+                    b += 1;
                 }
             }
+        }
+        for i in 0..n {
+            let r = root(&mut parent, i);
+            if r != i {
+                if seams.class[r] == Seams::NONE {
+                    seams.class[r] = seams.classes.len();
+                    seams.classes.push(vec![r]);
+                    seams.interior.push(true);
+                }
+                let c = seams.class[r];
+                seams.class[i] = c;
+                seams.classes[c].push(i);
+            }
+        }
+        for (c, members) in seams.classes.iter_mut().enumerate() {
+            members.sort_unstable();
+            // on an edge of the domain that is not periodic: a boundary point
+            seams.interior[c] = members.iter().all(|&m| {
+                let e = edges[m];
+                (!e.on_u_edge() || periodic[0]) && (!e.on_v_edge() || periodic[1])
+            });
         }
         seams
     }
 
-    fn partner(&self, i: usize) -> Option<usize> {
-        let t = self.partner[i];
-        (t != i).then_some(t)
+    /// The other nodes of node i's seam class (empty for a node on no seam).
+    fn class_of(&self, i: usize) -> Option<&[usize]> {
+        let c = self.class[i];
+        (c != Seams::NONE).then(|| self.classes[c].as_slice())
+    }
+
+    /// Node i is on a seam and is an interior point of the surface.
+    fn interior(&self, i: usize) -> bool {
+        let c = self.class[i];
+        c != Seams::NONE && self.interior[c]
+    }
+
+    /// What brings node m's side of the seams to node i's: whole periods in
+    /// each periodic direction.
+    fn shift(&self, uv: &[[f64; 2]], i: usize, m: usize) -> [f64; 2] {
+        std::array::from_fn(|d| {
+            let p = self.period[d];
+            if p > 0.0 {
+                ((uv[i][d] - uv[m][d]) / p).round() * p
+            } else {
+                0.0
+            }
+        })
+    }
+
+    /// The representative of node j's point of the surface (its class's
+    /// first member, or j itself).
+    fn point_of(&self, j: usize) -> usize {
+        self.class_of(j).map_or(j, |m| m[0])
     }
 }
 
@@ -118,11 +222,12 @@ impl Seams {
 /// the node's edge-connected neighbours).
 ///
 /// `euclidean`: the current positions. `coarse`: the unweighted mean of the
-/// edge-connected neighbours; nodes on the mesh boundary (and nodes of no
-/// cell) keep their own positions, except a node on a periodic seam
-/// ([`Seams`]), whose neighbours on the far side are counted too (shifted by
-/// the period; the far side's own seam nodes are the near side's again and
-/// count once).
+/// edge-connected neighbours; nodes on the boundary of the surface (and nodes
+/// of no cell) keep their own positions. A node on a periodic seam that is
+/// an interior point of the surface ([`Seams`]) averages the neighbours of
+/// every node of its seam class, each brought to its own side of the seam
+/// (shifted by the period) and each point of the surface counted once, so
+/// that every node of the class sees the same neighbourhood.
 pub fn reference_positions(
     metric: TargetMetric,
     uv: &[[f64; 2]],
@@ -138,29 +243,64 @@ pub fn reference_positions(
     }
     out.par_extend((0..uv.len()).into_par_iter().map(|i| {
         let nb = topology.neighbours_of(i);
-        let partner = seams.partner(i);
-        if nb.is_empty() || (topology.on_boundary[i] && partner.is_none()) {
+        if nb.is_empty() || (topology.on_boundary[i] && !seams.interior(i)) {
             return uv[i];
         }
-        let mut s = [0.0, 0.0];
-        for &j in nb {
-            s[0] += uv[j][0];
-            s[1] += uv[j][1];
-        }
-        let mut k = nb.len();
-        if let Some(t) = partner {
-            let shift = seams.shift[i];
-            for &j in topology.neighbours_of(t) {
-                if seams.partner(j).is_none() {
-                    s[0] += uv[j][0] + shift[0];
-                    s[1] += uv[j][1] + shift[1];
-                    k += 1;
-                }
+        let Some(class) = seams.class_of(i).filter(|_| seams.interior(i)) else {
+            let mut s = [0.0, 0.0];
+            for &j in nb {
+                s[0] += uv[j][0];
+                s[1] += uv[j][1];
             }
-        }
-        let k = k as f64;
-        [s[0] / k, s[1] / k]
+            let k = nb.len() as f64;
+            return [s[0] / k, s[1] / k];
+        };
+        seam_mean(i, class, uv, topology, seams)
     }));
+}
+
+/// The mean of the neighbours of node i's seam class, seen from node i. An
+/// edge along a seam is an edge of two nodes of the class (one on each
+/// side): it counts once. Two edges from the class to the same point in
+/// different periods (a mesh one cell around) count twice, as on the
+/// surface.
+fn seam_mean(
+    i: usize,
+    class: &[usize],
+    uv: &[[f64; 2]],
+    topology: &Topology,
+    seams: &Seams,
+) -> [f64; 2] {
+    let mut seen: Vec<(usize, [f64; 2])> = Vec::with_capacity(16);
+    let me = seams.point_of(i);
+    // copies of a point in different periods are a period apart
+    let half = 0.5
+        * seams
+            .period
+            .iter()
+            .copied()
+            .filter(|&p| p > 0.0)
+            .fold(f64::INFINITY, f64::min);
+    let mut s = [0.0, 0.0];
+    // node i's own neighbours first, then those of its twins
+    for m in std::iter::once(i).chain(class.iter().copied().filter(|&m| m != i)) {
+        let shift = seams.shift(uv, i, m);
+        for &j in topology.neighbours_of(m) {
+            let p = seams.point_of(j);
+            let x = [uv[j][0] + shift[0], uv[j][1] + shift[1]];
+            let again = |&(q, y): &(usize, [f64; 2])| {
+                q == p && (y[0] - x[0]).abs() < half && (y[1] - x[1]).abs() < half
+            };
+            if p == me || seen.iter().any(again) {
+                continue;
+            }
+            seen.push((p, x));
+            s[0] += x[0];
+            s[1] += x[1];
+        }
+    }
+    let k = seen.len() as f64;
+    [s[0] / k, s[1] / k]
 }
 
 /// A reference element is degenerate at a point where √g ≤ this × tr g
@@ -326,18 +466,16 @@ mod tests {
         assert_eq!(out, uv);
     }
 
-    /// A node on a periodic seam averages its neighbours on both sides; the
-    /// same node without the seam is a boundary node and keeps its place.
-    #[test]
-    fn seam_nodes_average_across_the_seam() {
-        // 3 × 3 nodes on [0, 2]², periodic in u with period 2: column i = 2
-        // is column i = 0 again.
-        let id = |i: usize, j: usize| i * 3 + j;
-        let mut uv: Vec<[f64; 2]> = (0..9).map(|k| [(k / 3) as f64, (k % 3) as f64]).collect();
-        uv[id(1, 1)] = [1.0, 1.2];
+    /// A grid of `n × n` quads over [0, n]², its nodes numbered i * (n + 1) + j.
+    fn square_grid(n: usize) -> Mesh {
+        let m = n + 1;
+        let uv = (0..m * m)
+            .map(|k| [(k / m) as f64, (k % m) as f64])
+            .collect();
         let mut cells = vec![];
-        for i in 0..2 {
-            for j in 0..2 {
+        for i in 0..n {
+            for j in 0..n {
+                let id = |i: usize, j: usize| i * m + j;
                 cells.push(Cell::Quad([
                     id(i, j),
                     id(i + 1, j),
@@ -346,13 +484,22 @@ mod tests {
                 ]));
             }
         }
-        let mesh = Mesh::new(uv.clone(), cells);
+        Mesh::new(uv, cells)
+    }
+
+    /// A node on a periodic seam averages its neighbours on both sides; the
+    /// same node without the seam is a boundary node and keeps its place.
+    #[test]
+    fn seam_nodes_average_across_the_seam() {
+        // 3 × 3 nodes on [0, 2]², periodic in u with period 2: column i = 2
+        // is column i = 0 again.
+        let id = |i: usize, j: usize| i * 3 + j;
+        let mut mesh = square_grid(2);
+        mesh.uv[id(1, 1)] = [1.0, 1.2];
+        let uv = mesh.uv.clone();
         let topo = Topology::build(&mesh).unwrap();
-        let mut twin_v: Vec<usize> = (0..9).collect();
-        for j in 0..3 {
-            twin_v[id(2, j)] = id(0, j);
-        }
-        let seams = Seams::from_twins(&[(0..9).collect(), twin_v], &uv);
+        let domain = Domain::new(0.0, 2.0, 0.0, 2.0);
+        let seams = Seams::new(&mesh, &topo, &domain, [true, false]);
         let mut out = vec![];
         reference_positions(TargetMetric::Coarse, &uv, &topo, &seams, &mut out);
         // node (0, 1): (0, 0), (0, 2), (1, 1.2) on its side; (1, 1.2) − (2, 0) across.
@@ -364,7 +511,41 @@ mod tests {
             (r[0] - 2.0).abs() < 1e-15 && (r[1] - 1.1).abs() < 1e-15,
             "{r:?}"
         );
+        // the corners lie on the edges v = 0 and v = 2, which are not
+        // periodic: boundary points of the surface, kept
+        for corner in [id(0, 0), id(2, 0), id(0, 2), id(2, 2)] {
+            assert_eq!(out[corner], uv[corner]);
+        }
         reference_positions(TargetMetric::Coarse, &uv, &topo, &Seams::none(9), &mut out);
         assert_eq!(out[id(0, 1)], uv[id(0, 1)]);
+    }
+
+    /// On a uniform grid every node is the mean of its neighbours, so the
+    /// coarse-grained positions are the nodes themselves, across the seams
+    /// too: periodic in u (a cylinder's band, whose corners lie on the
+    /// edges that are not periodic), and in both directions (a torus, whose
+    /// four corners are one point).
+    #[test]
+    fn a_uniform_grid_is_its_own_coarse_grid_across_seams() {
+        let mesh = square_grid(6);
+        let topo = Topology::build(&mesh).unwrap();
+        let domain = Domain::new(0.0, 6.0, 0.0, 6.0);
+        for periodic in [[true, false], [false, true], [true, true]] {
+            let seams = Seams::new(&mesh, &topo, &domain, periodic);
+            let mut out = vec![];
+            reference_positions(TargetMetric::Coarse, &mesh.uv, &topo, &seams, &mut out);
+            for (k, (r, p)) in out.iter().zip(&mesh.uv).enumerate() {
+                assert!(
+                    (r[0] - p[0]).abs() < 1e-14 && (r[1] - p[1]).abs() < 1e-14,
+                    "periodic {periodic:?}, node {k}: {r:?} for {p:?}"
+                );
+            }
+        }
+        // the torus's corner class holds the four corners
+        let seams = Seams::new(&mesh, &topo, &domain, [true, true]);
+        assert_eq!(seams.class_of(0).map(<[usize]>::len), Some(4));
+        assert!(seams.interior(0));
+        let band = Seams::new(&mesh, &topo, &domain, [true, false]);
+        assert!(!band.interior(0) && band.interior(1));
     }
 }
