@@ -80,3 +80,36 @@ fn an_orthogonal_grid_on_a_periodic_cylinder_stays_orthogonal() {
         .fold(0.0, f64::max);
     assert!(most < 1e-9, "the seam moved the nodes by {most}");
 }
+
+/// A surface with a pole on a node of the mesh is refused, naming the node,
+/// instead of running and returning `null` coordinates as a success. (The
+/// surface's own check samples a grid, which the pole at u = 0.2 misses.)
+#[test]
+fn a_pole_on_a_node_is_refused_naming_the_node() {
+    let dir = tempfile::tempdir().expect("a scratch folder");
+    let out = Command::new(BIN)
+        .args([
+            "adapt",
+            "--surface",
+            r#"{"kind": "explicit", "f": "1/(x - 0.2)", "domain": [0, 1, 0, 1]}"#,
+            "--generate",
+            "structured:11x11",
+            "-o",
+            "out.json",
+            "--quiet",
+        ])
+        .current_dir(dir.path())
+        .output()
+        .expect("run beltrami");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    assert!(
+        stderr.contains("not finite") && stderr.contains("(u, v) = (0.2, 0)"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.lines().count(), 1, "{stderr}");
+    assert!(
+        !dir.path().join("out.json").exists(),
+        "no result is written"
+    );
+}

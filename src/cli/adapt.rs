@@ -14,7 +14,8 @@ fn solve_error(e: SolveError) -> CliError {
         SolveError::Param { .. }
         | SolveError::Mesh(_)
         | SolveError::Assembly(_)
-        | SolveError::Linear(_) => CliError::input(e),
+        | SolveError::Linear(_)
+        | SolveError::SurfaceNotFinite { .. } => CliError::input(e),
         SolveError::NotFinite { .. } | SolveError::Cancelled { .. } | SolveError::Threads(_) => {
             CliError::Failure(e.to_string())
         }

@@ -219,7 +219,8 @@ fn solve(
             e @ (SolveError::Param { .. }
             | SolveError::Mesh(_)
             | SolveError::Assembly(_)
-            | SolveError::Linear(_)),
+            | SolveError::Linear(_)
+            | SolveError::SurfaceNotFinite { .. }),
         ) => Err((job_error("invalid_input", e), false)),
         Err(e) => Err((job_error("solver", e), false)),
     }

@@ -273,6 +273,17 @@ fn beltrami_at<const P: usize>(
             cell: usize::MAX,
             source,
         })?;
+    // a surface whose closed form gives no error of its own (a graph's) is
+    // checked here: no quadrature point may carry a non-finite driving term
+    if let Some(k) = (0..P).find(|&k| !(fg[k][0].is_finite() && fg[k][1].is_finite())) {
+        return Err(AssemblyError::Metric {
+            cell: usize::MAX,
+            source: MetricError::NotFinite {
+                u: points[k][0],
+                v: points[k][1],
+            },
+        });
+    }
     Ok(fg)
 }
 

@@ -205,6 +205,18 @@ pub enum SolveError {
     Linear(#[from] linear::LinearError),
     #[error("iteration {iteration} produced non-finite node coordinates")]
     NotFinite { iteration: usize },
+    /// The surface has no finite position at a node: the mesh reaches a
+    /// pole or a singularity of the surface (a node of the input at
+    /// iteration 0).
+    #[error(
+        "the surface is not finite at node {node}, (u, v) = ({u}, {v}) (iteration {iteration})"
+    )]
+    SurfaceNotFinite {
+        iteration: usize,
+        node: usize,
+        u: f64,
+        v: f64,
+    },
     #[error("cancelled at iteration {iteration}")]
     Cancelled { iteration: usize },
     #[error("could not start the solver's threads: {0}")]

@@ -344,6 +344,7 @@ impl<'a> Stepper<'a> {
         };
         let cur = mesh.uv.clone();
         let xyz = quality::positions(surface, &cur);
+        finite_positions(&cur, &xyz, 0)?;
         let initial = quality::summarize(&mesh.cells, &cur, &xyz);
         let cell_states: Vec<CellState> =
             mesh.cells.par_iter().map(|c| cell_state(&cur, c)).collect();
@@ -552,6 +553,7 @@ impl<'a> Stepper<'a> {
         std::mem::swap(&mut self.cell_states, &mut self.candidate_states);
         self.lap(|p| &mut p.fold_guard);
         quality::positions_into(surface, &self.cur, &mut self.xyz);
+        finite_positions(&self.cur, &self.xyz, it)?;
         let mean = quality::mean_deviation(&mesh.cells, &self.xyz);
         self.lap(|p| &mut p.quality);
         Ok(Step::Taken(IterationRecord {
@@ -561,6 +563,24 @@ impl<'a> Stepper<'a> {
             folded_cells: nfolded,
             step,
         }))
+    }
+}
+
+/// Every node's surface position is finite, or the error names the first
+/// node that is not, at iteration `iteration`.
+fn finite_positions(uv: &[[f64; 2]], xyz: &[[f64; 3]], iteration: usize) -> Result<(), SolveError> {
+    let bad = xyz
+        .par_iter()
+        .with_min_len(4096)
+        .position_first(|p| !p.iter().all(|c| c.is_finite()));
+    match bad {
+        None => Ok(()),
+        Some(node) => Err(SolveError::SurfaceNotFinite {
+            iteration,
+            node,
+            u: uv[node][0],
+            v: uv[node][1],
+        }),
     }
 }
 
