@@ -105,8 +105,11 @@ fn assert_error_in_range(m: &Mesh, e: &MeshError) {
     match *e {
         MeshError::NoNodes => assert_eq!(n, 0),
         MeshError::NoCells => assert_eq!(cells, 0),
-        MeshError::CellArity { cell, .. } | MeshError::RepeatedNode { cell, .. } => {
-            assert!(cell < cells)
+        MeshError::CellArity { cell, .. }
+        | MeshError::RepeatedNode { cell, .. }
+        | MeshError::ZeroArea { cell } => assert!(cell < cells),
+        MeshError::CoincidentNodes { cell, a, b, u, v } => {
+            assert!(cell < cells && a < b && b < n && m.uv[a] == [u, v] && m.uv[b] == [u, v])
         }
         MeshError::IndexOutOfRange { cell, index, nodes } => {
             assert!(cell < cells && nodes == n && (index < 0 || index as u64 >= n as u64))

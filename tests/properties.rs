@@ -72,7 +72,7 @@ use std::panic::{AssertUnwindSafe, catch_unwind};
 use beltrami::formats::json;
 use beltrami::solver::assembly::AssemblyError;
 use beltrami::solver::generate::{self, Diagonal, SplitMix64};
-use beltrami::solver::mesh::count_folded;
+use beltrami::solver::mesh::{MeshError, count_folded};
 use beltrami::solver::surface::{Builtin, Domain, SurfaceSpec};
 use beltrami::solver::target_metric::TargetError;
 use beltrami::solver::{
@@ -504,6 +504,12 @@ fn expected_error(case: &Case, input_folded: bool, e: &SolveError) -> Result<(),
             source: TargetError::Degenerate { .. },
             ..
         }) if input_folded => Ok(()),
+        // a folded input may fold a cell flat: refused with the mesh
+        SolveError::Mesh(MeshError::ZeroArea { .. } | MeshError::CoincidentNodes { .. })
+            if input_folded =>
+        {
+            Ok(())
+        }
         other => Err(TestCaseError::fail(format!(
             "valid input, unexpected error: {other} ({other:?})"
         ))),

@@ -87,6 +87,16 @@ pub enum MeshError {
     },
     #[error("cell {cell} uses node {node} more than once")]
     RepeatedNode { cell: usize, node: usize },
+    #[error("cell {cell}: its nodes {a} and {b} are at the same (u, v) = ({u}, {v})")]
+    CoincidentNodes {
+        cell: usize,
+        a: usize,
+        b: usize,
+        u: f64,
+        v: f64,
+    },
+    #[error("cell {cell} has no area in (u, v): its nodes lie on one line")]
+    ZeroArea { cell: usize },
     #[error("node {node} has a non-finite coordinate ({u}, {v})")]
     NonFinite { node: usize, u: f64, v: f64 },
     #[error(
@@ -361,6 +371,7 @@ impl Mesh {
                     return Err(MeshError::RepeatedNode { cell: ci, node: a });
                 }
             }
+            degenerate_cell(&self.uv, ci, nodes)?;
         }
         let mut check = MeshCheck::default();
         if self.signed_area() < 0.0 {
@@ -374,6 +385,42 @@ impl Mesh {
         Ok((check, topology))
     }
 }
+
+/// A cell with two nodes at one point, or (a triangle, or a quad as a whole)
+/// with no area in (u, v): no element can be formed on it, so it is refused
+/// with the mesh rather than failing in the assembly. A folded cell (its
+/// area negative, or a quad's corner reflex) is accepted: the solver
+/// untangles it.
+fn degenerate_cell(uv: &[[f64; 2]], cell: usize, nodes: &[usize]) -> Result<(), MeshError> {
+    let k = nodes.len();
+    let mut longest: f64 = 0.0;
+    let mut twice_area = 0.0;
+    for i in 0..k {
+        let (a, b) = (nodes[i], nodes[(i + 1) % k]);
+        let (p, q) = (uv[a], uv[b]);
+        if p == q {
+            return Err(MeshError::CoincidentNodes {
+                cell,
+                a: a.min(b),
+                b: a.max(b),
+                u: p[0],
+                v: p[1],
+            });
+        }
+        longest = longest.max((q[0] - p[0]).hypot(q[1] - p[1]));
+        twice_area += (p[0] - uv[nodes[0]][0]) * (q[1] - uv[nodes[0]][1])
+            - (q[0] - uv[nodes[0]][0]) * (p[1] - uv[nodes[0]][1]);
+    }
+    // relative to the cell's size, as the assembly judges a degenerate element
+    if twice_area.abs() <= ZERO_AREA * longest * longest {
+        return Err(MeshError::ZeroArea { cell });
+    }
+    Ok(())
+}
+
+/// A cell has no area when twice its (u, v) area is at most this times the
+/// square of its longest edge: the rounding of collinear nodes.
+const ZERO_AREA: f64 = 1e-14;
 
 /// Edge adjacency and boundary structure of a mesh.
 #[derive(Clone, Debug)]
@@ -584,6 +631,48 @@ impl HalfEdge {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A cell with two nodes at one point, or whose nodes lie on one line,
+    /// is refused with the mesh, naming the cell.
+    #[test]
+    fn cells_without_area_are_refused() {
+        let d = Domain::new(0.0, 1.0, 0.0, 1.0);
+        let square = |cells: Vec<Cell>, uv: Vec<[f64; 2]>| Mesh::new(uv, cells).validate(&d);
+        let uv = vec![
+            [0.0, 0.0],
+            [0.5, 0.0],
+            [1.0, 0.0],
+            [1.0, 1.0],
+            [0.0, 1.0],
+            [1.0, 1.0],
+        ];
+        let collinear = vec![
+            Cell::Tri([0, 1, 2]),
+            Cell::Tri([0, 2, 3]),
+            Cell::Tri([0, 3, 4]),
+        ];
+        assert!(matches!(
+            square(collinear, uv.clone()),
+            Err(MeshError::ZeroArea { cell: 0 })
+        ));
+        let coincident = vec![Cell::Tri([0, 2, 3]), Cell::Tri([0, 3, 5])];
+        match square(coincident, uv.clone()) {
+            Err(
+                e @ MeshError::CoincidentNodes {
+                    cell: 1,
+                    a: 3,
+                    b: 5,
+                    ..
+                },
+            ) => {
+                assert!(e.to_string().contains("(u, v) = (1, 1)"), "{e}")
+            }
+            other => panic!("expected CoincidentNodes, got {other:?}"),
+        }
+        // a triangle-shaped quad (a straight corner) still has its area
+        let quad = vec![Cell::Quad([0, 1, 2, 3]), Cell::Tri([0, 3, 4])];
+        assert!(square(quad, uv).is_ok());
+    }
 
     fn unit() -> Domain {
         Domain::new(0.0, 1.0, 0.0, 1.0)
