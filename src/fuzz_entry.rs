@@ -453,6 +453,18 @@ fn surface_spec(text: &str) {
             assert_eq!(info.domain, *domain);
             assert_eq!(surface.periodic(), [*periodic_u, *periodic_v]);
         }
+        SurfaceSpec::Nurbs(nurbs) => {
+            let [p, q] = nurbs.degree;
+            let (nu, nv) = (nurbs.control_points.len(), nurbs.control_points[0].len());
+            let knot_box = [
+                nurbs.knots_u[p],
+                nurbs.knots_u[nu],
+                nurbs.knots_v[q],
+                nurbs.knots_v[nv],
+            ];
+            assert_eq!(info.domain, knot_box);
+            assert_eq!(surface.periodic(), [nurbs.periodic_u, nurbs.periodic_v]);
+        }
     }
 }
 

@@ -9,6 +9,7 @@
 
 pub mod catalog;
 pub mod expr;
+pub mod nurbs;
 pub mod spec;
 
 use num_dual::{DualNum, HyperDual64};
@@ -300,6 +301,12 @@ pub enum SurfaceError {
     NotFinite { u: f64, v: f64 },
     #[error("the surface is singular at (u, v) = ({u}, {v}): x_u and x_v are parallel")]
     Singular { u: f64, v: f64 },
+    #[error("nurbs {field}: {message}")]
+    Nurbs {
+        /// The field at fault, with its index (`knots_u[4]`, `weights[2][0]`).
+        field: String,
+        message: String,
+    },
 }
 
 /// Checks that a surface can be evaluated over its domain: finite positions and

@@ -8,6 +8,10 @@
 //! {"kind": "explicit", "f": "x^3-3*x^2*y", "domain": [-1, 1, -1, 1]}
 //! {"kind": "parametric", "x": "cos(u)", "y": "sin(u)", "z": "v",
 //!  "domain": [0, 6.283185307179586, 0, 2], "periodic_u": true}
+//! {"kind": "nurbs", "degree": [2, 1], "knots_u": [0, 0, 0, 1, 1, 1],
+//!  "knots_v": [0, 0, 1, 1], "control_points": [[[1, 0, 0], [1, 0, 1]],
+//!  [[1, 1, 0], [1, 1, 1]], [[0, 1, 0], [0, 1, 1]]],
+//!  "weights": [[1, 1], [0.7071067811865476, 0.7071067811865476], [1, 1]]}
 //! ```
 //!
 //! `domain` is `[u0, u1, v0, v1]`; `periodic_u` and `periodic_v` default to
@@ -17,6 +21,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::nurbs::NurbsSpec;
 use super::{Builtin, Domain, ExplicitSurface, ParametricSurface, Surface, SurfaceError};
 
 /// Which surface to mesh, as read from a request or a configuration file.
@@ -38,6 +43,8 @@ pub enum SurfaceSpec {
         #[serde(default)]
         periodic_v: bool,
     },
+    /// A NURBS or B-spline patch over its knot box (see [`super::nurbs`]).
+    Nurbs(NurbsSpec),
 }
 
 impl SurfaceSpec {
@@ -80,6 +87,7 @@ impl SurfaceSpec {
                     [*periodic_u, *periodic_v],
                 )?))
             }
+            SurfaceSpec::Nurbs(nurbs) => Ok(Box::new(nurbs.build()?)),
         }
     }
 }
