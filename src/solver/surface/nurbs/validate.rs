@@ -59,8 +59,8 @@ pub(super) fn spec(spec: &NurbsSpec) -> Result<(), SurfaceError> {
     if let Some(weights) = &spec.weights {
         check_weights(weights, &spec.control_points, nu, nv)?;
     }
-    knot_vector("knots_u", &spec.knots_u, p, nu, "rows")?;
-    knot_vector("knots_v", &spec.knots_v, q, nv, "points a row")?;
+    knot_vector("knots_u", &spec.knots_u, p, nu, "rows of control points")?;
+    knot_vector("knots_v", &spec.knots_v, q, nv, "control points a row")?;
     Ok(())
 }
 
@@ -167,7 +167,7 @@ fn knot_vector(
         return Err(fault(
             field,
             format!(
-                "{} knots: {n} control-point {what} of degree {p} need {want}",
+                "{} knots, but degree {p} and {n} {what} need {want}",
                 knots.len()
             ),
         ));
@@ -328,4 +328,216 @@ fn closes(
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A clamped, uniform `nu × nv` sheet of degree `p × q` over [0, 1]²,
+    /// gently curved: valid as it stands.
+    fn sheet(p: usize, q: usize, nu: usize, nv: usize) -> NurbsSpec {
+        let clamped = |p: usize, n: usize| {
+            let spans = n - p;
+            let mut k = vec![0.0; p];
+            k.extend((0..=spans).map(|s| s as f64 / spans as f64));
+            k.extend(vec![1.0; p]);
+            k
+        };
+        NurbsSpec {
+            degree: [p, q],
+            knots_u: clamped(p, nu),
+            knots_v: clamped(q, nv),
+            control_points: (0..nu)
+                .map(|i| {
+                    (0..nv)
+                        .map(|j| {
+                            let (x, y) = (i as f64 / (nu - 1) as f64, j as f64 / (nv - 1) as f64);
+                            [x, y, 0.2 * (3.0 * x + 2.0 * y).sin()]
+                        })
+                        .collect()
+                })
+                .collect(),
+            weights: None,
+            periodic_u: false,
+            periodic_v: false,
+        }
+    }
+
+    /// The fault `spec` is rejected with: its field and message.
+    fn fault_of(spec: &NurbsSpec) -> (String, String) {
+        match spec.build() {
+            Err(SurfaceError::Nurbs { field, message }) => (field, message),
+            Err(other) => panic!("not a nurbs fault: {other}"),
+            Ok(s) => panic!("accepted: {}", s.info().formula),
+        }
+    }
+
+    fn assert_fault(spec: &NurbsSpec, field: &str, words: &str) {
+        let (f, message) = fault_of(spec);
+        assert_eq!(f, field, "{message}");
+        assert!(message.contains(words), "'{words}' not in: {message}");
+    }
+
+    #[test]
+    fn a_valid_sheet_builds() {
+        let s = sheet(3, 2, 6, 5).build().unwrap();
+        assert_eq!(s.degree(), [3, 2]);
+        assert_eq!(s.control_net_size(), [6, 5]);
+        assert_eq!(s.domain().as_array(), [0.0, 1.0, 0.0, 1.0]);
+    }
+
+    #[test]
+    fn degrees_out_of_range_are_named() {
+        let mut s = sheet(3, 2, 6, 5);
+        s.degree = [0, 2];
+        assert_fault(&s, "degree[0]", "degree 0 is out of range");
+        s.degree = [3, MAX_DEGREE + 1];
+        assert_fault(&s, "degree[1]", "degrees are 1 to 10");
+    }
+
+    #[test]
+    fn the_net_must_be_rectangular_finite_and_large_enough() {
+        let mut s = sheet(3, 2, 6, 5);
+        s.control_points[2].pop();
+        assert_fault(
+            &s,
+            "control_points[2]",
+            "the row has 4 points and row 0 has 5",
+        );
+        let mut s = sheet(3, 2, 6, 5);
+        s.control_points[1][3][2] = f64::NAN;
+        assert_fault(&s, "control_points[1][3]", "is not finite");
+        let mut s = sheet(3, 2, 6, 5);
+        s.control_points.clear();
+        assert_fault(&s, "control_points", "no rows");
+        let mut s = sheet(3, 2, 6, 5);
+        s.degree = [3, 5];
+        assert_fault(&s, "control_points", "degree 5 in v needs at least 6");
+        let mut s = sheet(1, 1, 2, 2);
+        s.control_points = vec![vec![[0.0; 3]; 256]; 257];
+        assert_fault(
+            &s,
+            "control_points",
+            "257 × 256 control points, more than the limit of 65536",
+        );
+    }
+
+    #[test]
+    fn weights_must_be_positive_finite_and_of_the_net_shape() {
+        let with = |weights: Vec<Vec<f64>>| NurbsSpec {
+            weights: Some(weights),
+            ..sheet(2, 2, 4, 3)
+        };
+        let ones = || vec![vec![1.0; 3]; 4];
+        assert!(with(ones()).build().unwrap().is_rational());
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let mut w = ones();
+            w[2][1] = bad;
+            assert_fault(&with(w), "weights[2][1]", "must be positive and finite");
+        }
+        let mut w = ones();
+        w.pop();
+        assert_fault(
+            &with(w),
+            "weights",
+            "3 rows of weights, the control net has 4",
+        );
+        let mut w = ones();
+        w[1].push(1.0);
+        assert_fault(&with(w), "weights[1]", "4 weights");
+        let mut w = ones();
+        w[0][0] = 1e300;
+        let mut s = with(w);
+        s.control_points[0][0] = [1e10, 0.0, 0.0];
+        assert_fault(&s, "weights[0][0]", "overflows");
+    }
+
+    #[test]
+    fn knot_vectors_are_checked_field_by_field() {
+        let mut s = sheet(3, 2, 6, 5);
+        s.knots_u.pop();
+        assert_fault(
+            &s,
+            "knots_u",
+            "9 knots, but degree 3 and 6 rows of control points need 10",
+        );
+        let mut s = sheet(3, 2, 6, 5);
+        s.knots_v.push(1.0);
+        assert_fault(
+            &s,
+            "knots_v",
+            "9 knots, but degree 2 and 5 control points a row need 8",
+        );
+        let mut s = sheet(3, 2, 6, 5);
+        s.knots_u[5] = 0.1; // after 0.333…
+        assert_fault(&s, "knots_u[5]", "less than knots_u[4]");
+        let mut s = sheet(3, 2, 6, 5);
+        s.knots_v[3] = f64::NAN;
+        assert_fault(&s, "knots_v[3]", "not finite");
+        let mut s = sheet(2, 2, 3, 3);
+        s.knots_u = vec![0.0; 6];
+        assert_fault(
+            &s,
+            "knots_u",
+            "the domain [knots_u[2], knots_u[3]] = [0, 0] is empty",
+        );
+        let mut s = sheet(2, 2, 6, 3);
+        s.knots_u = vec![0.0, 0.0, 0.0, 0.5, 0.5, 0.5, 1.0, 1.0, 1.0];
+        assert_fault(
+            &s,
+            "knots_u[3..6]",
+            "the interior knot 0.5 is repeated 3 times",
+        );
+        let mut s = sheet(2, 2, 4, 3);
+        s.knots_u = vec![0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0];
+        assert_fault(&s, "knots_u[0..4]", "repeated 4 times, more than 3");
+        let mut s = sheet(2, 2, 3, 3);
+        s.knots_v = vec![-1e308, -1e308, -1e308, 1e308, 1e308, 1e308];
+        assert_fault(&s, "knots_v", "too wide");
+        // p repeats inside the domain are allowed: a crease, finite either side
+        let mut s = sheet(2, 2, 5, 3);
+        s.knots_u = vec![0.0, 0.0, 0.0, 0.5, 0.5, 1.0, 1.0, 1.0];
+        assert!(s.build().is_ok());
+    }
+
+    #[test]
+    fn a_degenerate_patch_is_named_where() {
+        // the first row collapsed to a point: x_v = 0 all along u = 0
+        let mut s = sheet(2, 2, 4, 3);
+        s.control_points[0] = vec![[0.0, 0.5, 0.0]; 3];
+        let (field, message) = fault_of(&s);
+        assert_eq!(field, "control_points");
+        assert!(
+            message.contains("degenerate at (u, v) = (0, 0)"),
+            "{message}"
+        );
+        // x = (u (1 − 2v), v, 0): x_u = 0 on the line v = ½ inside the domain
+        let fold = NurbsSpec {
+            degree: [1, 1],
+            knots_u: vec![0.0, 0.0, 1.0, 1.0],
+            knots_v: vec![0.0, 0.0, 1.0, 1.0],
+            control_points: vec![
+                vec![[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+                vec![[1.0, 0.0, 0.0], [-1.0, 1.0, 0.0]],
+            ],
+            weights: None,
+            periodic_u: false,
+            periodic_v: false,
+        };
+        let (field, message) = fault_of(&fold);
+        assert_eq!(field, "control_points");
+        assert!(message.contains(", 0.5): h = det h_ij = 0"), "{message}");
+    }
+
+    #[test]
+    fn the_error_names_the_surface_kind_and_field() {
+        let mut s = sheet(3, 2, 6, 5);
+        s.knots_u[5] = 0.1;
+        let text = s.build().unwrap_err().to_string();
+        assert!(
+            text.starts_with("nurbs knots_u[5]: the knot 0.1 is less than"),
+            "{text}"
+        );
+    }
 }
