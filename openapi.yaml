@@ -963,7 +963,8 @@ components:
         `spec`: no `spec` part; `spec.mesh`: a mesh inside `spec`; the name of
         an unknown multipart part), `invalid-surface` (`surface`: missing,
         malformed, an unknown built-in, an expression that does not parse, a
-        bad domain, a surface that is not finite or singular),
+        bad domain, a NURBS field at fault, a surface that is not finite or
+        singular),
         `invalid-params` (`params` or `params.<name>`), `invalid-uv_source`
         (`uv_source`), `invalid-mesh` (`mesh`, `mesh.generate`),
         `limit-exceeded` (`mesh`: too many nodes or cells;
@@ -1324,25 +1325,27 @@ components:
 
     SurfaceSpec:
       description: |
-        Which surface: a built-in one by name, a graph z = f(u, v), or a
-        parametric map x(u, v) = (x, y, z). `domain` is `[u0, u1, v0, v1]`
-        with finite u0 < u1 and v0 < v1. Expressions use numbers, `u v` (and
-        `x y` as their aliases), `pi e`, `+ - * / ^`, parentheses and `sin cos
-        tan asin acos atan atan2 sinh cosh tanh exp ln log sqrt abs pow min
-        max`, at most 4096 characters and 64 levels of nesting. A surface that
-        is not finite or singular on a sample grid of its domain, or a
-        parametric one that does not close where it is said to be periodic,
-        is rejected. Unknown fields are rejected.
+        Which surface: a built-in one by name, a graph z = f(u, v), a
+        parametric map x(u, v) = (x, y, z), or a NURBS / B-spline patch.
+        `domain` is `[u0, u1, v0, v1]` with finite u0 < u1 and v0 < v1.
+        Expressions use numbers, `u v` (and `x y` as their aliases), `pi e`,
+        `+ - * / ^`, parentheses and `sin cos tan asin acos atan atan2 sinh
+        cosh tanh exp ln log sqrt abs pow min max`, at most 4096 characters
+        and 64 levels of nesting. A surface that is not finite or singular on
+        a sample grid of its domain, or one that does not close where it is
+        said to be periodic, is rejected. Unknown fields are rejected.
       oneOf:
         - $ref: '#/components/schemas/SurfaceBuiltin'
         - $ref: '#/components/schemas/SurfaceExplicit'
         - $ref: '#/components/schemas/SurfaceParametric'
+        - $ref: '#/components/schemas/SurfaceNurbs'
       discriminator:
         propertyName: kind
         mapping:
           builtin: '#/components/schemas/SurfaceBuiltin'
           explicit: '#/components/schemas/SurfaceExplicit'
           parametric: '#/components/schemas/SurfaceParametric'
+          nurbs: '#/components/schemas/SurfaceNurbs'
 
     SurfaceBuiltin:
       type: object
@@ -1394,6 +1397,78 @@ components:
           $ref: '#/components/schemas/Domain'
         periodic_u:
           description: The surface closes on itself in u (x(u0, v) = x(u1, v)); sliding then keeps the seam closed.
+          type: boolean
+          default: false
+        periodic_v:
+          type: boolean
+          default: false
+
+    SurfaceNurbs:
+      description: |
+        A NURBS patch (a B-spline one without `weights`) of degree p × q over
+        its knot box `[knots_u[p], knots_u[n_u]] × [knots_v[q], knots_v[n_v]]`:
+        n_u rows of n_v control points, at most 65536 in all, with
+        n_u + p + 1 and n_v + q + 1 non-decreasing knots. Interior knots may
+        repeat up to the degree: at a knot repeated m times the patch is
+        C^(p−m), with a crease where m = p; its second derivatives, and so the
+        Beltrami differentials, jump across a knot line where m ≥ p − 1,
+        finite on either side. A patch
+        with h = det h_ij = 0 at a sample point (several in each knot span),
+        or one that does not close where it is said to be periodic, is
+        rejected; every fault names its field and index (`knots_u[4]`,
+        `weights[2][0]`).
+      type: object
+      required: [kind, degree, knots_u, knots_v, control_points]
+      additionalProperties: false
+      properties:
+        kind:
+          const: nurbs
+        degree:
+          description: '[p, q], the degrees in u and in v.'
+          type: array
+          items:
+            type: integer
+            minimum: 1
+            maximum: 10
+          minItems: 2
+          maxItems: 2
+        knots_u:
+          description: n_u + p + 1 non-decreasing knots.
+          type: array
+          items:
+            type: number
+          minItems: 4
+        knots_v:
+          description: n_v + q + 1 non-decreasing knots.
+          type: array
+          items:
+            type: number
+          minItems: 4
+        control_points:
+          description: n_u rows of n_v points [x, y, z] (every row as long); at least degree + 1 each way.
+          type: array
+          minItems: 2
+          items:
+            type: array
+            minItems: 2
+            items:
+              type: array
+              items:
+                type: number
+              minItems: 3
+              maxItems: 3
+        weights:
+          description: One positive weight a control point, in the same rows; without them the patch is a (non-rational) B-spline.
+          type: array
+          minItems: 2
+          items:
+            type: array
+            minItems: 2
+            items:
+              type: number
+              exclusiveMinimum: 0
+        periodic_u:
+          description: The patch closes on itself in u (x(u0, v) = x(u1, v), checked to 1e-9 of the control net's size); sliding then keeps the seam closed.
           type: boolean
           default: false
         periodic_v:
