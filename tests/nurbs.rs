@@ -3,6 +3,7 @@
 //! corkscrew, and bad NURBS input through the binary (exit 2) and the real
 //! server, `beltrami serve` on port 0 (422).
 
+use std::f64::consts::FRAC_1_SQRT_2;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
@@ -30,7 +31,7 @@ fn quarter_cylinder() -> Value {
             [[1, 1, 0], [1, 1, 1]],
             [[0, 1, 0], [0, 1, 1]]
         ],
-        "weights": [[1, 1], [0.7071067811865476, 0.7071067811865476], [1, 1]]
+        "weights": [[1, 1], [FRAC_1_SQRT_2, FRAC_1_SQRT_2], [1, 1]]
     })
 }
 

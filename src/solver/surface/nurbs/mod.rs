@@ -486,9 +486,16 @@ mod tests {
         }
     }
 
-    /// The fixture written by `tests/oracle/nurbs_scipy.py`: surfaces, points
-    /// and scipy's jets there.
-    fn scipy_cases() -> Vec<(String, NurbsSpec, Vec<[f64; 2]>, Vec<serde_json::Value>)> {
+    /// One surface of the fixture written by `tests/oracle/nurbs_scipy.py`:
+    /// the patch, points, and scipy's jets there.
+    struct ScipyCase {
+        name: String,
+        spec: NurbsSpec,
+        points: Vec<[f64; 2]>,
+        jets: Vec<serde_json::Value>,
+    }
+
+    fn scipy_cases() -> Vec<ScipyCase> {
         let text = include_str!("../../../../tests/fixtures/nurbs_scipy.json");
         let fixture: serde_json::Value = serde_json::from_str(text).unwrap();
         fixture["cases"]
@@ -497,17 +504,15 @@ mod tests {
             .iter()
             .map(|case| {
                 let spec: SurfaceSpec = serde_json::from_value(case["surface"].clone()).unwrap();
-                let SurfaceSpec::Nurbs(nurbs) = spec else {
+                let SurfaceSpec::Nurbs(spec) = spec else {
                     panic!("not a nurbs surface: {spec:?}")
                 };
-                let points = serde_json::from_value(case["points"].clone()).unwrap();
-                let jets = case["jets"].as_array().unwrap().clone();
-                (
-                    case["name"].as_str().unwrap().to_string(),
-                    nurbs,
-                    points,
-                    jets,
-                )
+                ScipyCase {
+                    name: case["name"].as_str().unwrap().to_string(),
+                    spec,
+                    points: serde_json::from_value(case["points"].clone()).unwrap(),
+                    jets: case["jets"].as_array().unwrap().clone(),
+                }
             })
             .collect()
     }
@@ -516,7 +521,13 @@ mod tests {
     fn derivatives_agree_with_scipy() {
         let cases = scipy_cases();
         assert_eq!(cases.len(), 2);
-        for (name, spec, points, jets) in cases {
+        for ScipyCase {
+            name,
+            spec,
+            points,
+            jets,
+        } in cases
+        {
             let s = spec.build().unwrap();
             assert_eq!(s.is_rational(), name == "rational");
             assert_eq!(points.len(), jets.len());
@@ -538,7 +549,7 @@ mod tests {
     /// patch (away from knots, where the third derivatives jump).
     #[test]
     fn derivatives_agree_with_finite_differences() {
-        let (_, spec, _, _) = scipy_cases().pop().unwrap();
+        let spec = scipy_cases().pop().unwrap().spec;
         let s = spec.build().unwrap();
         let d = s.domain();
         let h = 1e-5;

@@ -285,7 +285,8 @@ pub(super) fn surface(surface: &NurbsSurface, spec: &NurbsSpec) -> Result<(), Su
                 return Err(SurfaceError::NotFinite { u, v });
             }
             let h = FirstFundamentalForm::from_jet(&jet);
-            let parallel = !(h.det > MIN_SIN2_ANGLE * h.huu * h.hvv);
+            // finite, checked above
+            let parallel = h.det <= MIN_SIN2_ANGLE * h.huu * h.hvv;
             if parallel || h.det.sqrt() <= min_area {
                 return Err(fault(
                     "control_points",
@@ -315,7 +316,7 @@ fn closes(
         let (a, b) = ends(t);
         let (xa, xb) = (surface.position(a[0], a[1]), surface.position(b[0], b[1]));
         let gap = (0..3).map(|c| (xa[c] - xb[c]).powi(2)).sum::<f64>().sqrt();
-        if !(gap <= CLOSURE_TOLERANCE * size) {
+        if gap.is_nan() || gap > CLOSURE_TOLERANCE * size {
             return Err(fault(
                 format!("periodic_{direction}"),
                 format!(
