@@ -43,8 +43,12 @@ info:
       any of the body is read; a body without a declared length is cut off
       with 413 once it passes the limit. A body that does not arrive within
       `--body-timeout` (120 s) gives 408 (`request-timeout`); a connection
-      whose request headers do not arrive within `--header-timeout` (10 s) is
-      closed.
+      whose request headers (on HTTP/2: its first request) do not arrive
+      within `--header-timeout` (10 s) is closed, and so is one with no
+      request in flight for `--idle-timeout` (60 s) after its first.
+    - Past `--max-connections` open connections, a new connection answers
+      `/healthz` and `/readyz` as usual and every other route 503
+      (`too-many-connections`) with `Retry-After: 1`, then closes.
 servers:
   - url: http://127.0.0.1:8080
 security:

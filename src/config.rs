@@ -37,6 +37,10 @@ pub struct Limits {
     /// Seconds a client has to send a request's headers.
     #[arg(long, env = "BELTRAMI_HEADER_TIMEOUT", default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..))]
     pub header_timeout: u64,
+    /// Seconds a connection may stay open with no request in flight, after
+    /// its first (before it, `--header-timeout` applies).
+    #[arg(long, env = "BELTRAMI_IDLE_TIMEOUT", default_value_t = 60, value_parser = clap::value_parser!(u64).range(1..))]
+    pub idle_timeout: u64,
     /// Seconds a client has to send a request's body, in full.
     #[arg(long, env = "BELTRAMI_BODY_TIMEOUT", default_value_t = 120, value_parser = clap::value_parser!(u64).range(1..))]
     pub body_timeout: u64,
@@ -51,6 +55,7 @@ impl Default for Limits {
             max_iterations: 10_000,
             job_timeout: 3600,
             header_timeout: 10,
+            idle_timeout: 60,
             body_timeout: 120,
         }
     }
@@ -110,6 +115,11 @@ pub struct ServeConfig {
     /// queueing it again.
     #[arg(long, env = "BELTRAMI_MAX_ATTEMPTS", default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..))]
     pub max_attempts: u32,
+    /// Open connections at most (default: three quarters of the process's
+    /// file-descriptor limit); past it, a few more answer only `/healthz`
+    /// and `/readyz`, every other route 503 with Retry-After.
+    #[arg(long, env = "BELTRAMI_MAX_CONNECTIONS", value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_connections: Option<u64>,
     #[command(flatten)]
     pub limits: Limits,
     /// Log format.
@@ -136,6 +146,7 @@ impl ServeConfig {
             metrics_addr: None,
             lease_seconds: 30,
             max_attempts: 3,
+            max_connections: None,
             limits: Limits::default(),
             log_format: LogFormat::Plain,
             role: Role::Service,
@@ -187,6 +198,19 @@ impl ServeConfig {
 
     pub fn lease(&self) -> std::time::Duration {
         std::time::Duration::from_secs(self.lease_seconds)
+    }
+
+    /// The deadlines and the cap of the server's connections.
+    pub fn connection_limits(&self) -> crate::http::connections::ConnectionLimits {
+        crate::http::connections::ConnectionLimits {
+            header_timeout: std::time::Duration::from_secs(self.limits.header_timeout),
+            idle_timeout: std::time::Duration::from_secs(self.limits.idle_timeout),
+            max_connections: self
+                .max_connections
+                .map_or_else(crate::http::connections::default_max_connections, |n| {
+                    usize::try_from(n).unwrap_or(usize::MAX)
+                }),
+        }
     }
 
     /// The store URL: `--store`, or the SQLite file in the data folder.

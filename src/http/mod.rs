@@ -3,6 +3,7 @@
 //! [`launch_with_tcp_listener`] so that tests and embedders hand in the
 //! socket and the shutdown signal.
 
+mod activity;
 pub mod auth;
 pub mod connections;
 pub mod error;
@@ -234,7 +235,7 @@ pub async fn launch_with_tcp_listener(
         role = ?state.config.role,
         "beltrami is serving"
     );
-    let header_timeout = Duration::from_secs(state.config.limits.header_timeout);
+    let connection_limits = state.config.connection_limits();
     let metrics_server = match state.config.metrics_addr {
         Some(addr) => {
             let l = TcpListener::bind(addr)
@@ -245,7 +246,7 @@ pub async fn launch_with_tcp_listener(
             Some(tokio::spawn(connections::serve(
                 l,
                 app,
-                header_timeout,
+                connection_limits,
                 token.clone(),
             )))
         }
@@ -257,7 +258,7 @@ pub async fn launch_with_tcp_listener(
         shutdown.await;
         stop.cancel();
     });
-    connections::serve(listener, app, header_timeout, token.clone()).await?;
+    connections::serve(listener, app, connection_limits, token.clone()).await?;
     if let Some(m) = metrics_server {
         let _ = m.await;
     }

@@ -1,0 +1,177 @@
+//! Availability of the real binary against clients that hold or use up its
+//! resources: connections that never send a request (HTTP/2 preface only)
+//! under a low file-descriptor limit.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpStream;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// A running `beltrami serve`, killed when dropped.
+struct Service {
+    child: Child,
+    addr: String,
+    _log: std::sync::mpsc::Receiver<String>,
+}
+
+impl Drop for Service {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+impl Service {
+    /// Starts `beltrami serve ARGS` on a free port, under `ulimit -n FDS`
+    /// when given, and reads its address from its log line "beltrami is
+    /// serving".
+    fn start(data: &std::path::Path, fds: Option<u32>, args: &[&str]) -> Service {
+        let bin = env!("CARGO_BIN_EXE_beltrami");
+        let mut command = match fds {
+            Some(n) => {
+                let mut c = Command::new("sh");
+                c.arg("-c")
+                    .arg(format!("ulimit -n {n} && exec \"$0\" \"$@\""))
+                    .arg(bin);
+                c
+            }
+            None => Command::new(bin),
+        };
+        command
+            .arg("serve")
+            .args([
+                "--addr",
+                "127.0.0.1:0",
+                "--workers",
+                "1",
+                "--solver-threads",
+                "1",
+                "--log-format",
+                "json",
+            ])
+            .arg("--data")
+            .arg(data)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped());
+        let mut child = command.spawn().expect("start beltrami serve");
+        let stderr = child.stderr.take().unwrap();
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let deadline = Instant::now() + Duration::from_secs(60);
+        let addr = loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let line = rx
+                .recv_timeout(left)
+                .expect("the service announces its address");
+            if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line)
+                && v["message"] == "beltrami is serving"
+            {
+                break v["addr"].as_str().unwrap().to_string();
+            }
+        };
+        Service {
+            child,
+            addr,
+            _log: rx,
+        }
+    }
+
+    fn url(&self, path: &str) -> String {
+        format!("http://{}{path}", self.addr)
+    }
+}
+
+fn client() -> reqwest::blocking::Client {
+    reqwest::blocking::Client::builder()
+        .timeout(Duration::from_secs(5))
+        .build()
+        .unwrap()
+}
+
+/// Whether the peer closes `stream` (end of stream or a reset) before
+/// `deadline`, reading and discarding whatever it sends first.
+fn closed_by(mut stream: &TcpStream, deadline: Instant) -> bool {
+    let mut buf = [0u8; 1024];
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        if left.is_zero() {
+            return false;
+        }
+        stream.set_read_timeout(Some(left)).unwrap();
+        match stream.read(&mut buf) {
+            Ok(0) => return true,
+            Ok(_) => continue,
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return false;
+            }
+            Err(_) => return true,
+        }
+    }
+}
+
+/// 1000 connections that send the HTTP/2 preface and nothing else, to a
+/// service allowed 256 file descriptors: `/healthz` still answers while they
+/// are open, other routes answer 503 with Retry-After, and every one of them
+/// is closed by the header deadline (the first request's).
+#[test]
+fn http2_preface_only_connections_neither_starve_health_nor_stay_open() {
+    const PREFACE: &[u8] = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n";
+    let dir = tempfile::tempdir().unwrap();
+    let service = Service::start(
+        &dir.path().join("data"),
+        Some(256),
+        &["--header-timeout", "10"],
+    );
+    let opened = Instant::now();
+    let addr: std::net::SocketAddr = service.addr.parse().unwrap();
+    let held: Vec<TcpStream> = (0..1000)
+        .map(|i| {
+            let mut s = TcpStream::connect_timeout(&addr, Duration::from_secs(5))
+                .unwrap_or_else(|e| panic!("connection {i} is not accepted: {e}"));
+            s.write_all(PREFACE).expect("send the preface");
+            s
+        })
+        .collect();
+    let client = client();
+    let health = client
+        .get(service.url("/healthz"))
+        .send()
+        .expect("/healthz answers with 1000 idle connections open");
+    assert_eq!(health.status(), 200);
+    let ready = client.get(service.url("/readyz")).send().expect("/readyz");
+    assert_eq!(ready.status(), 200);
+    assert!(
+        opened.elapsed() < Duration::from_secs(10),
+        "the probes came too late to see the cap: {:?}",
+        opened.elapsed()
+    );
+    let busy = client
+        .get(service.url("/v1/jobs"))
+        .send()
+        .expect("/v1/jobs");
+    assert_eq!(busy.status(), 503);
+    assert!(busy.headers().contains_key("retry-after"));
+    assert_eq!(busy.headers()["content-type"], "application/problem+json");
+    // the header deadline (10 s) and a margin for a loaded machine
+    let deadline = opened + Duration::from_secs(20);
+    let open = held.iter().filter(|s| !closed_by(s, deadline)).count();
+    assert_eq!(open, 0, "preface-only connections still open after 20 s");
+    let jobs = client
+        .get(service.url("/v1/jobs"))
+        .send()
+        .expect("/v1/jobs");
+    assert_eq!(jobs.status(), 200, "the cap frees up once they are closed");
+}
