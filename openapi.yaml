@@ -515,7 +515,10 @@ paths:
         red, symmetric about 0), with a colour bar; a caption gives the
         mesh's mean and standard deviation and its folded cells.
 
-        The query (422) is checked before the job (404, 409).
+        The query (422) is checked before the job (404, 409). A few previews
+        render at once (one per core), within a budget of pixels across them
+        (two of 4096x4096); past it the answer is 503 (`previews-busy`) with
+        `Retry-After`.
       parameters:
         - name: view
           in: query
@@ -570,7 +573,7 @@ paths:
         '500':
           $ref: '#/components/responses/InternalError'
         '503':
-          $ref: '#/components/responses/ServiceUnavailableStore'
+          $ref: '#/components/responses/ServiceUnavailablePreview'
 
   /v1/quality:
     post:
@@ -1091,6 +1094,27 @@ components:
                       - urn:beltrami:problem:store-unavailable
                   title:
                     enum: [Queue full, Store unavailable]
+                  status:
+                    const: 503
+                not:
+                  required: [field]
+    ServiceUnavailablePreview:
+      description: As many previews are rendering as the service renders at once, or their pixels fill its budget (`previews-busy`), or the job store cannot be reached (`store-unavailable`).
+      headers:
+        Retry-After:
+          $ref: '#/components/headers/RetryAfter'
+      content:
+        application/problem+json:
+          schema:
+            allOf:
+              - $ref: '#/components/schemas/Problem'
+              - properties:
+                  type:
+                    enum:
+                      - urn:beltrami:problem:previews-busy
+                      - urn:beltrami:problem:store-unavailable
+                  title:
+                    enum: [Previews busy, Store unavailable]
                   status:
                     const: 503
                 not:

@@ -1,11 +1,14 @@
 //! Availability of the real binary against clients that hold or use up its
 //! resources: connections that never send a request (HTTP/2 preface only)
-//! under a low file-descriptor limit.
+//! under a low file-descriptor limit; concurrent large previews.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
 
 /// A running `beltrami serve`, killed when dropped.
 struct Service {
@@ -174,4 +177,80 @@ fn http2_preface_only_connections_neither_starve_health_nor_stay_open() {
         .send()
         .expect("/v1/jobs");
     assert_eq!(jobs.status(), 200, "the cap frees up once they are closed");
+}
+
+/// Submits a small job and returns its id.
+fn submit(service: &Service) -> String {
+    let body = json!({
+        "mesh": {"generate": "structured:21x21"},
+        "surface": {"kind": "builtin", "name": "corkscrew"},
+        "params": {"max_iterations": 2, "stop": "iterations"}
+    });
+    let submitted: Value = client()
+        .post(service.url("/v1/jobs"))
+        .json(&body)
+        .send()
+        .and_then(|r| r.error_for_status())
+        .expect("the job is accepted")
+        .json()
+        .unwrap();
+    submitted["id"].as_str().expect("a job id").to_owned()
+}
+
+/// Six 4096 × 4096 previews at once: some are refused with 503, a problem
+/// with Retry-After; none fails; `/healthz` answers while they render.
+#[test]
+fn concurrent_large_previews_are_capped() {
+    const AT_ONCE: usize = 6;
+    let dir = tempfile::tempdir().unwrap();
+    let service = Service::start(&dir.path().join("data"), None, &[]);
+    let id = submit(&service);
+    let url = service.url(&format!(
+        "/v1/jobs/{id}/preview.png?mesh=initial&size=4096x4096"
+    ));
+    let start = Arc::new(Barrier::new(AT_ONCE + 1));
+    let previews: Vec<_> = (0..AT_ONCE)
+        .map(|_| {
+            let (url, start) = (url.clone(), start.clone());
+            std::thread::spawn(move || {
+                let client = reqwest::blocking::Client::builder()
+                    .timeout(Duration::from_secs(300))
+                    .build()
+                    .unwrap();
+                start.wait();
+                let r = client.get(&url).send().expect("a preview answers");
+                let header = |name: &str| {
+                    r.headers()
+                        .get(name)
+                        .map(|v| v.to_str().unwrap().to_string())
+                };
+                (
+                    r.status().as_u16(),
+                    header("retry-after"),
+                    header("content-type"),
+                )
+            })
+        })
+        .collect();
+    start.wait();
+    std::thread::sleep(Duration::from_millis(100));
+    let health = client()
+        .get(service.url("/healthz"))
+        .send()
+        .expect("/healthz answers while previews render");
+    assert_eq!(health.status(), 200);
+    let answers: Vec<_> = previews.into_iter().map(|p| p.join().unwrap()).collect();
+    let refused = answers.iter().filter(|a| a.0 == 503).count();
+    assert!(
+        answers.iter().all(|a| a.0 == 200 || a.0 == 503),
+        "a preview neither rendered nor was refused as busy: {answers:?}"
+    );
+    assert!(
+        refused > 0 && refused < AT_ONCE,
+        "{refused} of {AT_ONCE} concurrent 4096x4096 previews refused: {answers:?}"
+    );
+    for (_, retry_after, content_type) in answers.iter().filter(|a| a.0 == 503) {
+        assert!(retry_after.is_some(), "a 503 without Retry-After");
+        assert_eq!(content_type.as_deref(), Some("application/problem+json"));
+    }
 }

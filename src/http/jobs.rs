@@ -574,7 +574,9 @@ enum PreviewMesh {
 /// `GET /v1/jobs/{id}/preview.png`: a PNG of the job's adapted mesh (a
 /// succeeded job) or of its input mesh (`mesh=initial`, any stored job),
 /// drawn by [`crate::render`]. The query (422) is checked before the job
-/// (404, 409). Rendering runs on a blocking thread.
+/// (404, 409). Rendering runs on a blocking thread, a few at a time within
+/// a budget of pixels (503 with `Retry-After` past it, see
+/// [`super::preview_slots`]).
 async fn preview(
     State(state): State<AppState>,
     tenant: Tenant,
@@ -608,6 +610,8 @@ async fn preview(
         }
     };
     let job = find(&state, &tenant, &id).await?;
+    // held until the render has ended, on the blocking thread
+    let permit = state.previews.try_admit(size)?;
     let bytes = match which {
         PreviewMesh::Initial => state
             .store
@@ -627,6 +631,7 @@ async fn preview(
     };
     let spec: JobSpec = serde_json::from_value(job.spec.clone()).map_err(ApiError::internal)?;
     let png = tokio::task::spawn_blocking(move || -> ApiResult<Vec<u8>> {
+        let _permit = permit;
         let surface = spec.surface.build().map_err(ApiError::internal)?;
         let mut mesh = json_mesh::decode(&bytes).map_err(ApiError::internal)?;
         mesh.validate(&surface.domain())

@@ -10,6 +10,7 @@ pub mod error;
 pub mod health;
 pub mod jobs;
 pub mod metrics;
+mod preview_slots;
 pub mod quality;
 pub mod submit;
 
@@ -68,6 +69,8 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// How `/v1` requests are authenticated.
     pub auth: auth::Auth,
+    /// The previews rendering now.
+    pub(crate) previews: Arc<preview_slots::PreviewSlots>,
 }
 
 /// The whole API. The `/v1` routes need a tenant ([`auth::require_tenant`]);
@@ -209,6 +212,7 @@ pub async fn launch_with_tcp_listener(
         running: Running::default(),
         metrics: metrics.clone(),
         auth,
+        previews: Arc::new(preview_slots::PreviewSlots::new(ServeConfig::cores())),
     };
     let ctx = WorkerContext {
         store,
