@@ -1,6 +1,7 @@
 //! Availability of the real binary against clients that hold or use up its
 //! resources: connections that never send a request (HTTP/2 preface only)
-//! under a low file-descriptor limit; concurrent large previews.
+//! under a low file-descriptor limit; concurrent large previews; job ids
+//! that are not UUIDs, on both stores.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
@@ -9,6 +10,9 @@ use std::sync::{Arc, Barrier};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
+
+mod common;
+use common::{Backing, Store};
 
 /// A running `beltrami serve`, killed when dropped.
 struct Service {
@@ -253,4 +257,56 @@ fn concurrent_large_previews_are_capped() {
         assert!(retry_after.is_some(), "a 503 without Retry-After");
         assert_eq!(content_type.as_deref(), Some("application/problem+json"));
     }
+}
+
+/// A job id that is not a UUID (a NUL byte in it, among others) answers 404
+/// with a problem on every job route, on both stores.
+fn ids_that_are_not_uuids_are_not_found(store: Store) {
+    let dir = tempfile::tempdir().unwrap();
+    let backing = Backing::new(store);
+    let url = backing.store_url();
+    let mut args = vec![];
+    if let Some(url) = &url {
+        args.extend(["--store", url.as_str()]);
+    }
+    let service = Service::start(&dir.path().join("data"), None, &args);
+    let client = client();
+    for id in [
+        "a%00b",
+        "%00",
+        "not-a-uuid",
+        "0000000-0000-0000-0000-000000000000%00",
+    ] {
+        let routes = [
+            (reqwest::Method::GET, format!("/v1/jobs/{id}")),
+            (reqwest::Method::DELETE, format!("/v1/jobs/{id}")),
+            (reqwest::Method::POST, format!("/v1/jobs/{id}/cancel")),
+            (reqwest::Method::GET, format!("/v1/jobs/{id}/result")),
+            (reqwest::Method::GET, format!("/v1/jobs/{id}/report")),
+            (reqwest::Method::GET, format!("/v1/jobs/{id}/events")),
+            (reqwest::Method::GET, format!("/v1/jobs/{id}/preview.png")),
+        ];
+        for (method, path) in routes {
+            let r = client
+                .request(method.clone(), service.url(&path))
+                .send()
+                .unwrap();
+            assert_eq!(r.status(), 404, "{method} {path}");
+            assert_eq!(
+                r.headers()["content-type"],
+                "application/problem+json",
+                "{method} {path}"
+            );
+        }
+    }
+}
+
+#[test]
+fn ids_that_are_not_uuids_are_not_found_sqlite() {
+    ids_that_are_not_uuids_are_not_found(Store::Sqlite);
+}
+
+#[test]
+fn ids_that_are_not_uuids_are_not_found_postgres() {
+    ids_that_are_not_uuids_are_not_found(Store::Postgres);
 }

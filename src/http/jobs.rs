@@ -94,7 +94,9 @@ impl JobView {
     }
 }
 
-/// The `{id}` of a job route; a malformed one is a 400 problem.
+/// The `{id}` of a job route; a malformed one is a 400 problem, and one
+/// that is not a UUID (no job has such an id) a 404, before any store sees
+/// it (PostgreSQL refuses a string with a NUL byte, for one).
 pub struct JobId(pub String);
 
 impl<S: Send + Sync> FromRequestParts<S> for JobId {
@@ -106,8 +108,11 @@ impl<S: Send + Sync> FromRequestParts<S> for JobId {
     ) -> Result<Self, Self::Rejection> {
         Path::<String>::from_request_parts(parts, state)
             .await
-            .map(|Path(id)| JobId(id))
             .map_err(|e| ApiError::bad_request("invalid-path", e.body_text()))
+            .and_then(|Path(id)| match uuid::Uuid::try_parse(&id) {
+                Ok(_) => Ok(JobId(id)),
+                Err(_) => Err(ApiError::job_not_found(&id)),
+            })
     }
 }
 
