@@ -3,12 +3,14 @@
 //! [`launch_with_tcp_listener`] so that tests and embedders hand in the
 //! socket and the shutdown signal.
 
+mod activity;
 pub mod auth;
 pub mod connections;
 pub mod error;
 pub mod health;
 pub mod jobs;
 pub mod metrics;
+mod preview_slots;
 pub mod quality;
 pub mod submit;
 
@@ -67,6 +69,8 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// How `/v1` requests are authenticated.
     pub auth: auth::Auth,
+    /// The previews rendering now.
+    pub(crate) previews: Arc<preview_slots::PreviewSlots>,
 }
 
 /// The whole API. The `/v1` routes need a tenant ([`auth::require_tenant`]);
@@ -208,6 +212,7 @@ pub async fn launch_with_tcp_listener(
         running: Running::default(),
         metrics: metrics.clone(),
         auth,
+        previews: Arc::new(preview_slots::PreviewSlots::new(ServeConfig::cores())),
     };
     let ctx = WorkerContext {
         store,
@@ -234,7 +239,7 @@ pub async fn launch_with_tcp_listener(
         role = ?state.config.role,
         "beltrami is serving"
     );
-    let header_timeout = Duration::from_secs(state.config.limits.header_timeout);
+    let connection_limits = state.config.connection_limits();
     let metrics_server = match state.config.metrics_addr {
         Some(addr) => {
             let l = TcpListener::bind(addr)
@@ -245,7 +250,7 @@ pub async fn launch_with_tcp_listener(
             Some(tokio::spawn(connections::serve(
                 l,
                 app,
-                header_timeout,
+                connection_limits,
                 token.clone(),
             )))
         }
@@ -257,7 +262,7 @@ pub async fn launch_with_tcp_listener(
         shutdown.await;
         stop.cancel();
     });
-    connections::serve(listener, app, header_timeout, token.clone()).await?;
+    connections::serve(listener, app, connection_limits, token.clone()).await?;
     if let Some(m) = metrics_server {
         let _ = m.await;
     }
