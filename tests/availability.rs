@@ -308,5 +308,11 @@ fn ids_that_are_not_uuids_are_not_found_sqlite() {
 
 #[test]
 fn ids_that_are_not_uuids_are_not_found_postgres() {
-    ids_that_are_not_uuids_are_not_found(Store::Postgres);
+    let test = concat!(
+        module_path!(),
+        "::ids_that_are_not_uuids_are_not_found_postgres"
+    );
+    if common::postgres_reachable(test) {
+        ids_that_are_not_uuids_are_not_found(Store::Postgres);
+    }
 }
