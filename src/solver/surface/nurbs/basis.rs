@@ -47,10 +47,6 @@ impl Basis {
         self.degree
     }
 
-    pub(crate) fn knots(&self) -> &[f64] {
-        &self.knots
-    }
-
     /// The parameter interval `[knots[p], knots[n]]`.
     pub(crate) fn bounds(&self) -> (f64, f64) {
         (self.knots[self.degree], self.knots[self.count])

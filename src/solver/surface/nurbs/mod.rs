@@ -112,8 +112,8 @@ fn add_scaled(acc: &mut [f64; 4], s: f64, p: &[f64; 4]) {
 }
 
 impl NurbsSurface {
-    /// The row of the net that starts the non-zero block of span (su, sv):
-    /// the q + 1 control points P_{i, sv−q} … P_{i, sv} of row i.
+    /// The q + 1 control points P_{i, sv−q} … P_{i, sv} of row i: those
+    /// whose v basis functions are non-zero on the knot span sv.
     #[inline]
     fn row(&self, i: usize, sv: usize) -> &[[f64; 4]] {
         let q = self.v.degree();
@@ -259,12 +259,7 @@ impl Surface for NurbsSurface {
         };
         SurfaceInfo {
             name: "nurbs".into(),
-            formula: format!(
-                "{kind} patch of degree {p} × {q}, {nu} × {nv} control points, \
-                 knots {} + {}",
-                self.u.knots().len(),
-                self.v.knots().len()
-            ),
+            formula: format!("{kind} patch of degree {p} × {q}, {nu} × {nv} control points"),
             domain: self.domain().as_array(),
             periodic_u: self.periodic[0],
             periodic_v: self.periodic[1],
