@@ -29,8 +29,8 @@ use tower_http::trace::TraceLayer;
 use tracing::info;
 
 use crate::config::{Role, ServeConfig};
-use crate::jobs::store::{self, JobStore, StoreError};
 use crate::jobs::worker::{Running, WorkerContext, spawn_lease_reaper, spawn_workers};
+use crate::jobs::{JobStore, StoreError};
 use error::ApiError;
 use metrics::Metrics;
 
@@ -190,7 +190,7 @@ pub async fn launch_with_tcp_listener(
             source,
         })?;
     }
-    let store = store::open(&config.store_url()).await?;
+    let store = crate::jobs::open(&config.store_url()).await?;
     let requeued = store.requeue_running().await?;
     if requeued > 0 {
         info!(
@@ -230,7 +230,7 @@ pub async fn launch_with_tcp_listener(
         addr = %listener.local_addr()?,
         workers = workers.len(),
         threads_per_solve = ctx.threads_per_solve,
-        store = %crate::jobs::store::redacted_url(&state.config.store_url()),
+        store = %crate::jobs::redacted_url(&state.config.store_url()),
         role = ?state.config.role,
         "beltrami is serving"
     );

@@ -7,7 +7,7 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 
-use super::store::{
+use super::{
     CancelOutcome, Expired, Idempotency, JobError, JobStatus, JobStore, LEASE_EXPIRED, ListQuery,
     NewJob, QueueLimits, StoreError,
 };
@@ -40,14 +40,14 @@ macro_rules! store_conformance {
         #[tokio::test]
         async fn $name() {
             let backend = $backend.await;
-            $crate::jobs::conformance::$name(&backend).await;
+            $crate::jobs::store::conformance::$name(&backend).await;
         }
     )*};
     (@concurrent $backend:expr; $($name:ident),*) => {$(
         #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
         async fn $name() {
             let backend = $backend.await;
-            $crate::jobs::conformance::$name(&backend).await;
+            $crate::jobs::store::conformance::$name(&backend).await;
         }
     )*};
 }

@@ -18,7 +18,7 @@ use sqlx::sqlite::{
 use sqlx::{Row, Sqlite, SqlitePool, Transaction};
 
 use super::rows::{self, job_columns, now_ms};
-use super::store::{
+use super::{
     CancelOutcome, Enqueued, Expired, JobError, JobPage, JobRecord, JobStatus, JobStore,
     LEASE_EXPIRED, ListQuery, NewJob, QueueLimits, StoreError,
 };
@@ -630,7 +630,7 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::jobs::conformance::{Backend, store_conformance};
+    use crate::jobs::store::conformance::{Backend, store_conformance};
 
     /// A store file in a folder of its own, removed with the backend.
     struct SqliteBackend {

@@ -37,7 +37,7 @@ use tokio::sync::Notify;
 use tokio_util::sync::CancellationToken;
 
 use super::rows::{self, job_columns, now_ms};
-use super::store::{
+use super::{
     CancelOutcome, Enqueued, Expired, JobError, JobPage, JobRecord, JobStatus, JobStore,
     LEASE_EXPIRED, ListQuery, NewJob, QueueLimits, StoreError,
 };
@@ -617,7 +617,7 @@ mod tests {
     use std::sync::Arc;
 
     use super::*;
-    use crate::jobs::conformance::{Backend, store_conformance};
+    use crate::jobs::store::conformance::{Backend, store_conformance};
 
     /// The server the tests use: `BELTRAMI_TEST_POSTGRES`, or the local one
     /// (`postgres://postgres@127.0.0.1:5432/test`). The tests fail, naming the

@@ -5,7 +5,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use sqlx::{ColumnIndex, Decode, Row, Type};
 
-use super::store::{
+use super::{
     Enqueued, Idempotency, JobError, JobPage, JobRecord, JobStatus, ListQuery, QueueLimits,
     StoreError,
 };
