@@ -8,8 +8,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use super::{
-    CancelOutcome, Expired, Idempotency, JobError, JobStatus, JobStore, LEASE_EXPIRED, ListQuery,
-    NewJob, QueueLimits, StoreError,
+    CancelOutcome, Expired, Idempotency, JobError, JobPage, JobStatus, JobStore, LEASE_EXPIRED,
+    ListQuery, NewJob, QueueLimits, StoreError,
 };
 use crate::solver::IterationInfo;
 
@@ -56,7 +56,8 @@ pub(crate) use store_conformance;
 /// A lease no test outlives.
 const LEASE: Duration = Duration::from_secs(600);
 
-fn job(n: usize) -> NewJob {
+/// A job of tenant `a` whose spec and input name `n`.
+pub(super) fn job(n: usize) -> NewJob {
     NewJob {
         tenant: "a".into(),
         spec: serde_json::json!({ "surface": "plane", "n": n }),
@@ -75,6 +76,64 @@ fn info(iteration: usize) -> IterationInfo {
         best_iteration: iteration,
         best_mean_deviation_deg: 3.5,
     }
+}
+
+/// Enqueues `job(n)` in a queue with room for it, and returns its id.
+pub(super) async fn enqueue_job(store: &dyn JobStore, n: usize) -> String {
+    store
+        .enqueue(job(n), QueueLimits::total(100))
+        .await
+        .unwrap()
+        .job
+        .id
+}
+
+/// Enqueues `job(0)` to `job(count - 1)`, and returns their ids in that order.
+async fn queued_many(store: &dyn JobStore, count: usize) -> Vec<String> {
+    let mut ids = Vec::with_capacity(count);
+    for n in 0..count {
+        ids.push(enqueue_job(store, n).await);
+    }
+    ids
+}
+
+/// Enqueues `count` jobs (as [`queued_many`]) and claims the first `running`
+/// of them; the first succeeds and the second fails.
+async fn with_two_finished(store: &dyn JobStore, count: usize, running: usize) -> Vec<String> {
+    let ids = queued_many(store, count).await;
+    for _ in 0..running {
+        store.claim("w", LEASE).await.unwrap().unwrap();
+    }
+    assert!(store.complete(&ids[0], "w", b"r", b"{}").await.unwrap());
+    let error = job_error("solver", "m");
+    assert!(store.fail(&ids[1], "w", &error).await.unwrap());
+    ids
+}
+
+/// A page of every tenant's jobs of every status.
+async fn page(store: &dyn JobStore, limit: usize, after: Option<String>) -> JobPage {
+    let query = ListQuery {
+        limit,
+        after,
+        ..Default::default()
+    };
+    store.list(&query).await.unwrap()
+}
+
+fn job_error(kind: &str, message: &str) -> JobError {
+    JobError {
+        kind: kind.into(),
+        message: message.into(),
+    }
+}
+
+/// `worker`'s progress write of iteration `iteration` on job `id`: whether
+/// the worker is told to stop.
+async fn heartbeat(store: &dyn JobStore, id: &str, worker: &str, iteration: usize) -> bool {
+    store
+        .progress(id, worker, Some(&info(iteration)), LEASE)
+        .await
+        .unwrap()
 }
 
 async fn status(store: &dyn JobStore, id: &str) -> JobStatus {
@@ -108,12 +167,7 @@ pub async fn a_job_runs_to_success(backend: &impl Backend) {
     assert!(running.started_at_ms.is_some());
     assert!(store.claim("w2", LEASE).await.unwrap().is_none());
 
-    assert!(
-        !store
-            .progress(&queued.id, "w", Some(&info(3)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(!heartbeat(&*store, &queued.id, "w", 3).await);
     let got = store.get(&queued.id).await.unwrap().unwrap();
     assert_eq!(got.progress, Some(info(3)));
 
@@ -144,25 +198,13 @@ pub async fn a_job_runs_to_success(backend: &impl Backend) {
     );
     assert!(
         !store
-            .fail(
-                &queued.id,
-                "w",
-                &JobError {
-                    kind: "x".into(),
-                    message: "y".into()
-                }
-            )
+            .fail(&queued.id, "w", &job_error("x", "y"))
             .await
             .unwrap()
     );
     assert!(!store.finish_cancelled(&queued.id, "w").await.unwrap());
     assert!(!store.requeue(&queued.id, "w").await.unwrap());
-    assert!(
-        store
-            .progress(&queued.id, "w", Some(&info(4)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(heartbeat(&*store, &queued.id, "w", 4).await);
     assert_eq!(store.get(&queued.id).await.unwrap().unwrap(), done);
     assert_eq!(store.result(&queued.id).await.unwrap().unwrap(), b"adapted");
 
@@ -170,28 +212,15 @@ pub async fn a_job_runs_to_success(backend: &impl Backend) {
     assert_eq!(store.get("nope").await.unwrap(), None);
     assert_eq!(store.input("nope").await.unwrap(), None);
     assert!(!store.complete("nope", "w", b"", b"").await.unwrap());
-    assert!(
-        store
-            .progress("nope", "w", Some(&info(1)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(heartbeat(&*store, "nope", "w", 1).await);
     assert_eq!(store.cancel("nope").await.unwrap(), CancelOutcome::NotFound);
 }
 
 pub async fn a_job_fails(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let id = enqueue_job(&*store, 1).await;
     // Not running yet: fail does nothing.
-    let error = JobError {
-        kind: "solver".into(),
-        message: "folded cells".into(),
-    };
+    let error = job_error("solver", "folded cells");
     assert!(!store.fail(&id, "w", &error).await.unwrap());
     assert_eq!(status(&*store, &id).await, JobStatus::Queued);
 
@@ -209,12 +238,7 @@ pub async fn a_job_fails(backend: &impl Backend) {
 
 pub async fn cancelling_a_queued_job_ends_it(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let id = enqueue_job(&*store, 1).await;
     let CancelOutcome::Cancelled(cancelled) = store.cancel(&id).await.unwrap() else {
         panic!("expected Cancelled");
     };
@@ -229,19 +253,9 @@ pub async fn cancelling_a_queued_job_ends_it(backend: &impl Backend) {
 
 pub async fn cancelling_a_running_job_asks_its_worker(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let id = enqueue_job(&*store, 1).await;
     store.claim("w", LEASE).await.unwrap().unwrap();
-    assert!(
-        !store
-            .progress(&id, "w", Some(&info(1)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(!heartbeat(&*store, &id, "w", 1).await);
 
     let CancelOutcome::Requested(requested) = store.cancel(&id).await.unwrap() else {
         panic!("expected Requested");
@@ -254,12 +268,7 @@ pub async fn cancelling_a_running_job_asks_its_worker(backend: &impl Backend) {
         CancelOutcome::Requested(_)
     ));
 
-    assert!(
-        store
-            .progress(&id, "w", Some(&info(2)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(heartbeat(&*store, &id, "w", 2).await);
     assert!(store.finish_cancelled(&id, "w").await.unwrap());
     let cancelled = store.get(&id).await.unwrap().unwrap();
     assert_eq!(cancelled.status, JobStatus::Cancelled);
@@ -275,24 +284,11 @@ pub async fn cancelling_a_running_job_asks_its_worker(backend: &impl Backend) {
 
 pub async fn a_handed_back_job_runs_again(backend: &impl Backend) {
     let store = backend.open().await;
-    let first = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
-    let second = store
-        .enqueue(job(2), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let first = enqueue_job(&*store, 1).await;
+    let second = enqueue_job(&*store, 2).await;
     let (claimed, _) = store.claim("w", LEASE).await.unwrap().unwrap();
     assert_eq!(claimed.id, first);
-    store
-        .progress(&first, "w", Some(&info(5)), LEASE)
-        .await
-        .unwrap();
+    heartbeat(&*store, &first, "w", 5).await;
 
     assert!(store.requeue(&first, "w").await.unwrap());
     let requeued = store.get(&first).await.unwrap().unwrap();
@@ -312,12 +308,7 @@ pub async fn a_handed_back_job_runs_again(backend: &impl Backend) {
 
 pub async fn a_handed_back_job_with_a_cancel_request_ends_cancelled(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let id = enqueue_job(&*store, 1).await;
     store.claim("w", LEASE).await.unwrap().unwrap();
     store.cancel(&id).await.unwrap();
     assert!(store.requeue(&id, "w").await.unwrap());
@@ -328,30 +319,10 @@ pub async fn a_handed_back_job_with_a_cancel_request_ends_cancelled(backend: &im
 pub async fn running_jobs_go_back_to_the_queue_after_a_crash(backend: &impl Backend) {
     let (a, b, c, d) = {
         let store = backend.open().await;
-        let a = store
-            .enqueue(job(1), QueueLimits::total(10))
-            .await
-            .unwrap()
-            .job
-            .id;
-        let b = store
-            .enqueue(job(2), QueueLimits::total(10))
-            .await
-            .unwrap()
-            .job
-            .id;
-        let c = store
-            .enqueue(job(3), QueueLimits::total(10))
-            .await
-            .unwrap()
-            .job
-            .id;
-        let d = store
-            .enqueue(job(4), QueueLimits::total(10))
-            .await
-            .unwrap()
-            .job
-            .id;
+        let a = enqueue_job(&*store, 1).await;
+        let b = enqueue_job(&*store, 2).await;
+        let c = enqueue_job(&*store, 3).await;
+        let d = enqueue_job(&*store, 4).await;
         // The leases of a process that died have run out by the time the
         // next one starts (a shared store takes back only those).
         store.claim("w", Duration::ZERO).await.unwrap().unwrap();
@@ -413,18 +384,7 @@ pub async fn the_queue_has_a_capacity(backend: &impl Backend) {
         Err(StoreError::QueueFull { capacity: 3 }) => {}
         other => panic!("expected QueueFull, got {other:?}"),
     }
-    assert_eq!(
-        store
-            .list(&ListQuery {
-                limit: 10,
-                ..Default::default()
-            })
-            .await
-            .unwrap()
-            .jobs
-            .len(),
-        3
-    );
+    assert_eq!(page(&*store, 10, None).await.jobs.len(), 3);
 
     // Running, cancelled and finished jobs do not count.
     store.claim("w", LEASE).await.unwrap().unwrap();
@@ -466,14 +426,7 @@ pub async fn concurrent_claims_never_share_a_job(backend: &impl Backend) {
     let store = backend.open().await;
     let mut enqueued = HashSet::new();
     for n in 0..50 {
-        enqueued.insert(
-            store
-                .enqueue(job(n), QueueLimits::total(100))
-                .await
-                .unwrap()
-                .job
-                .id,
-        );
+        enqueued.insert(enqueue_job(&*store, n).await);
     }
     let tasks: Vec<_> = (0..8)
         .map(|t| {
@@ -506,33 +459,8 @@ pub async fn concurrent_claims_never_share_a_job(backend: &impl Backend) {
 
 pub async fn the_list_pages_newest_first(backend: &impl Backend) {
     let store = backend.open().await;
-    let mut ids = Vec::new();
-    for n in 0..23 {
-        ids.push(
-            store
-                .enqueue(job(n), QueueLimits::total(100))
-                .await
-                .unwrap()
-                .job
-                .id,
-        );
-    }
     // Jobs 0..5 run; 0 and 1 finish.
-    for _ in 0..5 {
-        store.claim("w", LEASE).await.unwrap().unwrap();
-    }
-    store.complete(&ids[0], "w", b"r", b"{}").await.unwrap();
-    store
-        .fail(
-            &ids[1],
-            "w",
-            &JobError {
-                kind: "solver".into(),
-                message: "m".into(),
-            },
-        )
-        .await
-        .unwrap();
+    let ids = with_two_finished(&*store, 23, 5).await;
 
     let newest_first: Vec<String> = ids.iter().rev().cloned().collect();
     let store_ref = &store;
@@ -591,87 +519,35 @@ pub async fn the_list_pages_newest_first(backend: &impl Backend) {
     assert!(cancelled.is_empty());
 
     // Jobs enqueued while paging come before the cursor, not into later pages.
-    let first = store
-        .list(&ListQuery {
-            tenant: None,
-            status: None,
-            limit: 10,
-            after: None,
-        })
-        .await
-        .unwrap();
+    let first = page(&*store, 10, None).await;
     store
         .enqueue(job(99), QueueLimits::total(100))
         .await
         .unwrap();
-    let second = store
-        .list(&ListQuery {
-            tenant: None,
-            status: None,
-            limit: 10,
-            after: first.next.clone(),
-        })
-        .await
-        .unwrap();
+    let second = page(&*store, 10, first.next.clone()).await;
     assert_eq!(second.jobs[0].id, newest_first[10]);
 
     // Bad cursors and a zero limit give an empty page, not an error.
     for bad in ["", "abc", "12x", "1e3"] {
-        let page = store
-            .list(&ListQuery {
-                tenant: None,
-                status: None,
-                limit: 10,
-                after: Some(bad.into()),
-            })
-            .await
-            .unwrap();
+        let page = page(&*store, 10, Some(bad.into())).await;
         assert!(page.jobs.is_empty() && page.next.is_none(), "{bad}");
     }
-    let page = store
-        .list(&ListQuery {
-            tenant: None,
-            status: None,
-            limit: 0,
-            after: None,
-        })
-        .await
-        .unwrap();
+    let page = page(&*store, 0, None).await;
     assert!(page.jobs.is_empty() && page.next.is_none());
 }
 
 pub async fn delete_removes_jobs_and_their_data(backend: &impl Backend) {
     let store = backend.open().await;
-    let done = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
-    let running = store
-        .enqueue(job(2), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
-    let queued = store
-        .enqueue(job(3), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let done = enqueue_job(&*store, 1).await;
+    let running = enqueue_job(&*store, 2).await;
+    let queued = enqueue_job(&*store, 3).await;
     store.claim("w", LEASE).await.unwrap().unwrap();
     store.claim("w", LEASE).await.unwrap().unwrap();
     store.complete(&done, "w", b"r", b"{}").await.unwrap();
 
     // a running job's worker is told to stop, and its result is not written
     assert!(store.delete(&running).await.unwrap());
-    assert!(
-        store
-            .progress(&running, "w", Some(&info(1)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(heartbeat(&*store, &running, "w", 1).await);
     assert!(!store.complete(&running, "w", b"r", b"{}").await.unwrap());
     assert_eq!(store.get(&running).await.unwrap(), None);
     assert_eq!(status(&*store, &queued).await, JobStatus::Queued);
@@ -688,43 +564,16 @@ pub async fn delete_removes_jobs_and_their_data(backend: &impl Backend) {
     // counter) of a job enqueued after it is not the deleted one's: counters
     // are never reused.
     let newest_cursor = |store: Arc<dyn JobStore>| async move {
-        let page = store
-            .list(&ListQuery {
-                limit: 1,
-                ..Default::default()
-            })
-            .await
-            .unwrap();
+        let page = page(&*store, 1, None).await;
         page.next.expect("a next page").parse::<i64>().unwrap()
     };
-    let newest = store
-        .enqueue(job(5), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let newest = enqueue_job(&*store, 5).await;
     let before = newest_cursor(Arc::clone(&store)).await;
     assert!(store.delete(&newest).await.unwrap());
-    let newer = store
-        .enqueue(job(4), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let newer = enqueue_job(&*store, 4).await;
     let after = newest_cursor(Arc::clone(&store)).await;
     assert!(after > before, "cursor {after} after {before}");
-    assert_eq!(
-        store
-            .list(&ListQuery {
-                limit: 10,
-                ..Default::default()
-            })
-            .await
-            .unwrap()
-            .jobs[0]
-            .id,
-        newer
-    );
+    assert_eq!(page(&*store, 10, None).await.jobs[0].id, newer);
 }
 
 pub async fn counts_include_every_status(backend: &impl Backend) {
@@ -733,32 +582,7 @@ pub async fn counts_include_every_status(backend: &impl Backend) {
     assert_eq!(store.counts().await.unwrap(), zero);
     store.ping().await.unwrap();
 
-    let mut ids = Vec::new();
-    for n in 0..6 {
-        ids.push(
-            store
-                .enqueue(job(n), QueueLimits::total(10))
-                .await
-                .unwrap()
-                .job
-                .id,
-        );
-    }
-    for _ in 0..4 {
-        store.claim("w", LEASE).await.unwrap().unwrap();
-    }
-    store.complete(&ids[0], "w", b"r", b"{}").await.unwrap();
-    store
-        .fail(
-            &ids[1],
-            "w",
-            &JobError {
-                kind: "k".into(),
-                message: "m".into(),
-            },
-        )
-        .await
-        .unwrap();
+    let ids = with_two_finished(&*store, 6, 4).await;
     store.cancel(&ids[5]).await.unwrap();
     assert_eq!(
         store.counts().await.unwrap(),
@@ -779,12 +603,7 @@ async fn let_zero_leases_expire() {
 
 pub async fn a_worker_that_lost_its_lease_writes_nothing(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let id = enqueue_job(&*store, 1).await;
     store.claim("a", Duration::ZERO).await.unwrap().unwrap();
     let_zero_leases_expire().await;
     let expired = store.requeue_expired(3).await.unwrap();
@@ -800,17 +619,9 @@ pub async fn a_worker_that_lost_its_lease_writes_nothing(backend: &impl Backend)
     assert_eq!((again.id.as_str(), again.attempts), (id.as_str(), 2));
 
     // a's heartbeat tells it to stop, and nothing it sends is recorded
-    assert!(
-        store
-            .progress(&id, "a", Some(&info(7)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(heartbeat(&*store, &id, "a", 7).await);
     assert!(!store.complete(&id, "a", b"a's", b"{}").await.unwrap());
-    let error = JobError {
-        kind: "solver".into(),
-        message: "a".into(),
-    };
+    let error = job_error("solver", "a");
     assert!(!store.fail(&id, "a", &error).await.unwrap());
     assert!(!store.finish_cancelled(&id, "a").await.unwrap());
     assert!(!store.requeue(&id, "a").await.unwrap());
@@ -818,12 +629,7 @@ pub async fn a_worker_that_lost_its_lease_writes_nothing(backend: &impl Backend)
     assert_eq!((job.status, job.progress), (JobStatus::Running, None));
 
     // b owns it
-    assert!(
-        !store
-            .progress(&id, "b", Some(&info(3)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(!heartbeat(&*store, &id, "b", 3).await);
     assert!(store.complete(&id, "b", b"b's", b"{}").await.unwrap());
     assert_eq!(store.result(&id).await.unwrap().unwrap(), b"b's");
     assert_eq!(store.requeue_expired(3).await.unwrap(), Expired::default());
@@ -831,20 +637,10 @@ pub async fn a_worker_that_lost_its_lease_writes_nothing(backend: &impl Backend)
 
 pub async fn heartbeats_keep_a_lease(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let id = enqueue_job(&*store, 1).await;
     store.claim("w", Duration::ZERO).await.unwrap().unwrap();
     // a heartbeat without progress renews the lease and keeps the progress
-    assert!(
-        !store
-            .progress(&id, "w", Some(&info(2)), LEASE)
-            .await
-            .unwrap()
-    );
+    assert!(!heartbeat(&*store, &id, "w", 2).await);
     assert!(!store.progress(&id, "w", None, LEASE).await.unwrap());
     let_zero_leases_expire().await;
     assert_eq!(store.requeue_expired(3).await.unwrap(), Expired::default());
@@ -866,18 +662,8 @@ pub async fn heartbeats_keep_a_lease(backend: &impl Backend) {
 
 pub async fn expired_leases_fail_a_job_after_its_attempts(backend: &impl Backend) {
     let store = backend.open().await;
-    let id = store
-        .enqueue(job(1), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
-    let cancelled = store
-        .enqueue(job(2), QueueLimits::total(10))
-        .await
-        .unwrap()
-        .job
-        .id;
+    let id = enqueue_job(&*store, 1).await;
+    let cancelled = enqueue_job(&*store, 2).await;
     for attempt in 1..=2 {
         let (job, _) = store.claim("w", Duration::ZERO).await.unwrap().unwrap();
         assert_eq!((job.id.as_str(), job.attempts), (id.as_str(), attempt));

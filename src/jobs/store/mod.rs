@@ -13,6 +13,7 @@
 mod conformance;
 pub mod postgres;
 mod rows;
+mod sql;
 pub mod sqlite;
 
 use std::sync::Arc;

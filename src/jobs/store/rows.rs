@@ -30,6 +30,29 @@ pub(super) fn parse_status(s: &str) -> Result<JobStatus, StoreError> {
     JobStatus::parse(s).ok_or_else(|| StoreError::Backend(format!("unknown job status '{s}'")))
 }
 
+/// A store error from a database error: a lost connection, an exhausted or
+/// closed pool, and the database errors `unavailable` picks make the store
+/// unavailable (worth a retry); the rest is a failure.
+pub(super) fn store_error(
+    e: sqlx::Error,
+    unavailable: impl Fn(&dyn sqlx::error::DatabaseError) -> bool,
+) -> StoreError {
+    let unavailable = match &e {
+        sqlx::Error::Io(_)
+        | sqlx::Error::Tls(_)
+        | sqlx::Error::PoolTimedOut
+        | sqlx::Error::PoolClosed
+        | sqlx::Error::WorkerCrashed => true,
+        sqlx::Error::Database(d) => unavailable(d.as_ref()),
+        _ => false,
+    };
+    if unavailable {
+        StoreError::Unavailable(e.to_string())
+    } else {
+        StoreError::Backend(e.to_string())
+    }
+}
+
 /// A job from a row with [`job_columns!`], of any backend whose types decode
 /// TEXT as `String`, the integer columns as `i64` and the flag as `bool`.
 /// `db` turns a decoding error into the backend's [`StoreError`].
@@ -91,31 +114,20 @@ pub(super) fn page_bounds(query: &ListQuery) -> Option<(i64, i64)> {
     Some((before, fetch))
 }
 
-/// The page from the rows fetched with [`page_bounds`] (newest first): at
-/// most `limit` jobs, and the cursor of the next page when there is one.
-pub(super) fn page<'r, R>(
-    rows: &'r [R],
-    limit: usize,
-    db: fn(sqlx::Error) -> StoreError,
-) -> Result<JobPage, StoreError>
-where
-    R: Row,
-    &'r str: ColumnIndex<R>,
-    String: Decode<'r, R::Database> + Type<R::Database>,
-    i64: Decode<'r, R::Database> + Type<R::Database>,
-    bool: Decode<'r, R::Database> + Type<R::Database>,
-{
-    let more = rows.len() > limit;
-    let page = &rows[..rows.len().min(limit)];
-    let next = match page.last() {
-        Some(last) if more => Some(last.try_get::<i64, _>("seq").map_err(db)?.to_string()),
+/// The page from the jobs fetched with [`page_bounds`] (newest first, each
+/// with its `seq`): at most `limit` jobs, and the cursor of the next page
+/// when there is one.
+pub(super) fn page(mut jobs: Vec<(JobRecord, i64)>, limit: usize) -> JobPage {
+    let more = jobs.len() > limit;
+    jobs.truncate(limit);
+    let next = match jobs.last() {
+        Some((_, seq)) if more => Some(seq.to_string()),
         _ => None,
     };
-    let jobs = page
-        .iter()
-        .map(|row| record(row, db))
-        .collect::<Result<_, _>>()?;
-    Ok(JobPage { jobs, next })
+    JobPage {
+        jobs: jobs.into_iter().map(|(job, _)| job).collect(),
+        next,
+    }
 }
 
 /// Counts in [`JobStatus::ALL`] order, with 0 for the statuses that have no
@@ -139,22 +151,13 @@ pub(super) fn lease_end(now_ms: i64, lease: std::time::Duration) -> i64 {
 }
 
 /// The answer to a submission whose idempotency key its tenant has used
-/// before, from the earlier job's row ([`job_columns!`] and `request_hash`):
+/// before, from the earlier job and the request hash it was stored with:
 /// that job again when the request is the same, else a conflict.
-pub(super) fn replay<'r, R>(
-    row: &'r R,
+pub(super) fn replay(
+    job: JobRecord,
+    hash: Option<String>,
     key: &Idempotency,
-    db: fn(sqlx::Error) -> StoreError,
-) -> Result<Enqueued, StoreError>
-where
-    R: Row,
-    &'r str: ColumnIndex<R>,
-    String: Decode<'r, R::Database> + Type<R::Database>,
-    i64: Decode<'r, R::Database> + Type<R::Database>,
-    bool: Decode<'r, R::Database> + Type<R::Database>,
-{
-    let job = record(row, db)?;
-    let hash: Option<String> = row.try_get("request_hash").map_err(db)?;
+) -> Result<Enqueued, StoreError> {
     if hash.as_deref() == Some(key.request_hash.as_str()) {
         Ok(Enqueued {
             job,
