@@ -22,7 +22,7 @@ use tokio_util::sync::CancellationToken;
 use tracing::{Instrument, info, warn};
 
 use super::spec::JobSpec;
-use super::store::{JobError, JobRecord, JobStore};
+use super::store::{JobError, JobRecord, JobStore, StoreError};
 use crate::formats::json;
 use crate::solver::{self, Control, IterationInfo, Parallelism, SolveError};
 
@@ -86,7 +86,6 @@ pub struct WorkerContext {
 /// The error kind of a job that ran longer than the job time limit.
 pub const TIMEOUT: &str = "timeout";
 
-/// Starts `n` worker tasks.
 /// Starts the task that takes back jobs whose lease has expired (their worker,
 /// on this node or another sharing the store, died or lost the store): every
 /// tenth of a lease (at least every second, at most ten times a second) it
@@ -118,6 +117,7 @@ pub fn spawn_lease_reaper(ctx: &WorkerContext, max_attempts: u32) -> JoinHandle<
     })
 }
 
+/// Starts `n` worker tasks.
 pub fn spawn_workers(ctx: &WorkerContext, n: usize) -> Vec<JoinHandle<()>> {
     // Unique across processes and machines sharing a store (process ids are
     // not: every container's first process is 1).
@@ -156,6 +156,15 @@ async fn worker_loop(ctx: WorkerContext, name: String) {
     }
 }
 
+/// Logs the error of a store write that ends a job. The job then stays as
+/// the store has it: running, until its lease runs out and it goes back to
+/// the queue (or fails after its attempts).
+fn logged(written: Result<bool, StoreError>, what: &str) {
+    if let Err(e) = written {
+        warn!(error = %e, "cannot {what} in the store");
+    }
+}
+
 fn job_error(kind: &str, message: impl ToString) -> JobError {
     JobError {
         kind: kind.to_string(),
@@ -163,8 +172,16 @@ fn job_error(kind: &str, message: impl ToString) -> JobError {
     }
 }
 
-/// The solver's result for the store: the adapted mesh and the report, encoded.
-type Encoded = (Vec<u8>, Vec<u8>);
+/// How a solve ended.
+enum Outcome {
+    /// The adapted mesh and the report, encoded for the store.
+    Solved { result: Vec<u8>, report: Vec<u8> },
+    /// The solve stopped at its cancel flag, which a cancellation, the
+    /// shutdown or the job's time limit set.
+    Stopped,
+    /// The job cannot be done, for this reason.
+    Failed(JobError),
+}
 
 fn solve(
     spec: JobSpec,
@@ -172,12 +189,15 @@ fn solve(
     threads: usize,
     cancel: Arc<AtomicBool>,
     progress: watch::Sender<Option<IterationInfo>>,
-) -> Result<Encoded, (JobError, bool)> {
-    let surface = spec
-        .surface
-        .build()
-        .map_err(|e| (job_error("invalid_input", e), false))?;
-    let mesh = json::decode(&input).map_err(|e| (job_error("invalid_input", e), false))?;
+) -> Outcome {
+    let surface = match spec.surface.build() {
+        Ok(surface) => surface,
+        Err(e) => return Outcome::Failed(job_error("invalid_input", e)),
+    };
+    let mesh = match json::decode(&input) {
+        Ok(mesh) => mesh,
+        Err(e) => return Outcome::Failed(job_error("invalid_input", e)),
+    };
     drop(input);
     let parallelism = if threads <= 1 {
         Parallelism::Sequential
@@ -206,22 +226,18 @@ fn solve(
         solver::LinearSolver::Auto,
         &mut observer,
     ) {
-        Ok(adapted) => {
-            let result = json::encode(&adapted.mesh, surface.as_ref());
-            let report = serde_json::to_vec(&adapted.report).expect("serialisable");
-            Ok((result, report))
-        }
-        Err(SolveError::Cancelled { iteration }) => Err((
-            job_error("cancelled", format!("cancelled at iteration {iteration}")),
-            true,
-        )),
+        Ok(adapted) => Outcome::Solved {
+            result: json::encode(&adapted.mesh, surface.as_ref()),
+            report: serde_json::to_vec(&adapted.report).expect("serialisable"),
+        },
+        Err(SolveError::Cancelled { .. }) => Outcome::Stopped,
         Err(
             e @ (SolveError::Param { .. }
             | SolveError::Mesh(_)
             | SolveError::Assembly(_)
             | SolveError::Linear(_)),
-        ) => Err((job_error("invalid_input", e), false)),
-        Err(e) => Err((job_error("solver", e), false)),
+        ) => Outcome::Failed(job_error("invalid_input", e)),
+        Err(e) => Outcome::Failed(job_error("solver", e)),
     }
 }
 
@@ -231,14 +247,11 @@ async fn run_job(ctx: &WorkerContext, worker: &str, job: JobRecord, input: Vec<u
     let spec: JobSpec = match serde_json::from_value(job.spec.clone()) {
         Ok(s) => s,
         Err(e) => {
-            let _ = ctx
-                .store
-                .fail(
-                    &id,
-                    worker,
-                    &job_error("internal", format!("unreadable job spec: {e}")),
-                )
-                .await;
+            let error = job_error("internal", format!("unreadable job spec: {e}"));
+            logged(
+                ctx.store.fail(&id, worker, &error).await,
+                "record the failure",
+            );
             return;
         }
     };
@@ -305,15 +318,17 @@ async fn run_job(ctx: &WorkerContext, worker: &str, job: JobRecord, input: Vec<u
         user_cancel || (cancel.load(Ordering::SeqCst) && !shutting_down && !timed_out);
     let seconds = started.elapsed().as_secs_f64();
     let status = match outcome {
-        Ok(Ok((result, report))) => match ctx.store.complete(&id, worker, &result, &report).await {
-            Ok(true) => "succeeded",
-            Ok(false) => "superseded",
-            Err(e) => {
-                warn!(error = %e, "cannot store the result");
-                "store_error"
+        Ok(Outcome::Solved { result, report }) => {
+            match ctx.store.complete(&id, worker, &result, &report).await {
+                Ok(true) => "succeeded",
+                Ok(false) => "superseded",
+                Err(e) => {
+                    warn!(error = %e, "cannot store the result");
+                    "store_error"
+                }
             }
-        },
-        Ok(Err((_, true))) if timed_out && !user_cancel && !shutting_down => {
+        }
+        Ok(Outcome::Stopped) if timed_out && !user_cancel && !shutting_down => {
             let iteration = last.map_or(0, |i| i.iteration);
             let err = job_error(
                 TIMEOUT,
@@ -322,35 +337,41 @@ async fn run_job(ctx: &WorkerContext, worker: &str, job: JobRecord, input: Vec<u
                     ctx.job_timeout.as_secs()
                 ),
             );
-            let _ = ctx.store.fail(&id, worker, &err).await;
+            logged(
+                ctx.store.fail(&id, worker, &err).await,
+                "record the time-out",
+            );
             warn!(seconds, "job timed out");
             "timeout"
         }
-        Ok(Err((_, true))) if shutting_down && !user_cancel => {
-            let _ = ctx.store.requeue(&id, worker).await;
+        Ok(Outcome::Stopped) if shutting_down && !user_cancel => {
+            logged(ctx.store.requeue(&id, worker).await, "hand the job back");
             info!("job handed back to the queue for shutdown");
             "requeued"
         }
-        Ok(Err((_, true))) => {
-            let _ = ctx.store.finish_cancelled(&id, worker).await;
+        Ok(Outcome::Stopped) => {
+            logged(
+                ctx.store.finish_cancelled(&id, worker).await,
+                "record the cancellation",
+            );
             "cancelled"
         }
-        Ok(Err((err, false))) => {
-            let _ = ctx.store.fail(&id, worker, &err).await;
+        Ok(Outcome::Failed(err)) => {
+            logged(
+                ctx.store.fail(&id, worker, &err).await,
+                "record the failure",
+            );
             "failed"
         }
         Err(join) => {
-            let _ = ctx
-                .store
-                .fail(
-                    &id,
-                    worker,
-                    &job_error(
-                        "internal",
-                        format!("the solver stopped unexpectedly: {join}"),
-                    ),
-                )
-                .await;
+            let err = job_error(
+                "internal",
+                format!("the solver stopped unexpectedly: {join}"),
+            );
+            logged(
+                ctx.store.fail(&id, worker, &err).await,
+                "record the failure",
+            );
             "failed"
         }
     };
