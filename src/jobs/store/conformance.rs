@@ -20,7 +20,8 @@ pub trait Backend {
 }
 
 /// `#[tokio::test]`s of every conformance test, on the backend that
-/// `$backend` (an async expression) gives.
+/// `$backend` (an async expression) gives; a test whose backend is `None`
+/// (its server does not answer, and it said so) passes without running.
 macro_rules! store_conformance {
     ($backend:expr) => {
         store_conformance!(@tests $backend;
@@ -39,14 +40,18 @@ macro_rules! store_conformance {
     (@tests $backend:expr; $($name:ident),*) => {$(
         #[tokio::test]
         async fn $name() {
-            let backend = $backend.await;
+            let Some(backend) = $backend.await else {
+                return;
+            };
             $crate::jobs::store::conformance::$name(&backend).await;
         }
     )*};
     (@concurrent $backend:expr; $($name:ident),*) => {$(
         #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
         async fn $name() {
-            let backend = $backend.await;
+            let Some(backend) = $backend.await else {
+                return;
+            };
             $crate::jobs::store::conformance::$name(&backend).await;
         }
     )*};

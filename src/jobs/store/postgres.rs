@@ -201,8 +201,7 @@ mod tests {
     use crate::jobs::store::{JobStore, NewJob, QueueLimits};
 
     /// The server the tests use: `BELTRAMI_TEST_POSTGRES`, or the local one
-    /// (`postgres://postgres@127.0.0.1:5432/test`). The tests fail, naming the
-    /// variable, when it does not answer.
+    /// (`postgres://postgres@127.0.0.1:5432/test`).
     fn server_url() -> String {
         std::env::var("BELTRAMI_TEST_POSTGRES")
             .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/test".to_string())
@@ -214,21 +213,34 @@ mod tests {
     }
 
     impl PostgresBackend {
-        async fn new() -> PostgresBackend {
-            let schema = format!("t_{}", uuid::Uuid::new_v4().simple());
+        /// A fresh schema on the test server; `None`, after one line on
+        /// stderr naming `BELTRAMI_TEST_POSTGRES`, when the server does not
+        /// answer (CI checks that its server answers before the tests run).
+        async fn new() -> Option<PostgresBackend> {
             let url = server_url();
-            let pool = PgPool::connect(&url).await.unwrap_or_else(|e| {
-                panic!(
-                    "the PostgreSQL tests need a server: set BELTRAMI_TEST_POSTGRES \
-                     (now '{url}'): {e}"
-                )
-            });
+            // one connection, not a pool: a pool would retry for its whole
+            // acquire timeout
+            let mut conn = match <sqlx::PgConnection as sqlx::Connection>::connect(&url).await {
+                Ok(conn) => conn,
+                Err(e) => {
+                    // straight to stderr: the test harness keeps what
+                    // eprintln! writes from a passing test
+                    use std::io::Write as _;
+                    let _ = writeln!(
+                        std::io::stderr(),
+                        "skipped: no PostgreSQL at '{url}' ({e}); set BELTRAMI_TEST_POSTGRES \
+                         to a server to run the PostgreSQL store tests"
+                    );
+                    return None;
+                }
+            };
+            let schema = format!("t_{}", uuid::Uuid::new_v4().simple());
             sqlx::query(&format!("CREATE SCHEMA {schema}"))
-                .execute(&pool)
+                .execute(&mut conn)
                 .await
                 .unwrap();
-            pool.close().await;
-            PostgresBackend { schema }
+            sqlx::Connection::close(conn).await.unwrap();
+            Some(PostgresBackend { schema })
         }
 
         /// The server URL with this schema first on the search path.
@@ -280,7 +292,9 @@ mod tests {
 
     #[tokio::test]
     async fn the_schema_comes_from_the_url_and_opening_twice_migrates_once() {
-        let backend = PostgresBackend::new().await;
+        let Some(backend) = PostgresBackend::new().await else {
+            return;
+        };
         let first = PostgresStore::open(&backend.url()).await.unwrap();
         let second = PostgresStore::open(&backend.url()).await.unwrap();
         first

@@ -241,10 +241,10 @@ mod tests {
         }
     }
 
-    async fn backend() -> SqliteBackend {
-        SqliteBackend {
+    async fn backend() -> Option<SqliteBackend> {
+        Some(SqliteBackend {
             dir: tempfile::tempdir().unwrap(),
-        }
+        })
     }
 
     store_conformance!(backend());
