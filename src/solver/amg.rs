@@ -51,7 +51,8 @@ use rayon::prelude::*;
 
 use faer::linalg::solvers::DenseSolveCore;
 
-use super::linear::{Cholesky, LinearError, LowerPattern};
+use super::linear::{Cholesky, LinearError, LowerPattern, lower_triangle};
+use super::sparse::{CHUNK, Csr, RowDot, add_into, dot, from_short_rows, galerkin, split_by};
 
 /// Unknowns at or below which a level is solved directly (sparse Cholesky).
 pub const COARSE_SIZE: usize = 1000;
@@ -99,460 +100,6 @@ pub const CHEBYSHEV_LOWER: f64 = 0.2;
 pub const NESTED_START_ABOVE: f64 = 100.0;
 /// Strength threshold on the finest level (halved on every coarser level).
 pub const STRENGTH_THETA: f64 = 0.08;
-/// Rows per parallel task: large enough that rayon's overhead vanishes,
-/// fixed so that chunked sums do not depend on the thread count.
-const CHUNK: usize = 4096;
-
-/// A sparse matrix in compressed rows, columns sorted within each row.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Csr {
-    pub rows: usize,
-    pub cols: usize,
-    /// Row starts: the entries of row i are `ptr[i]..ptr[i + 1]`.
-    pub ptr: Vec<usize>,
-    pub idx: Vec<u32>,
-    pub val: Vec<f64>,
-}
-
-impl Csr {
-    pub fn nnz(&self) -> usize {
-        self.idx.len()
-    }
-
-    #[inline]
-    pub(super) fn row(&self, i: usize) -> (&[u32], &[f64]) {
-        let r = self.ptr[i]..self.ptr[i + 1];
-        (&self.idx[r.clone()], &self.val[r])
-    }
-
-    /// Row i of A times x.
-    #[inline]
-    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
-        let (idx, val) = self.row(i);
-        idx.iter().zip(val).map(|(&j, &a)| a * x[j as usize]).sum()
-    }
-
-    /// y = A x.
-    pub fn spmv(&self, x: &[f64], y: &mut [f64]) {
-        y.par_chunks_mut(CHUNK).enumerate().for_each(|(c, ys)| {
-            for (k, yi) in ys.iter_mut().enumerate() {
-                *yi = self.row_dot(c * CHUNK + k, x);
-            }
-        });
-    }
-
-    /// y = A x, and returns xᵀy summed by the chunks of [`dot`] (so the
-    /// same to the bit as `dot(x, y)` after [`Csr::spmv`]), in one pass.
-    pub fn spmv_dot(&self, x: &[f64], y: &mut [f64]) -> f64 {
-        y.par_chunks_mut(CHUNK)
-            .enumerate()
-            .map(|(c, ys)| {
-                let mut sum = 0.0;
-                for (k, yi) in ys.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    *yi = self.row_dot(i, x);
-                    sum += x[i] * *yi;
-                }
-                sum
-            })
-            .collect::<Vec<f64>>()
-            .iter()
-            .sum()
-    }
-
-    /// a_ii (zero where row i has no diagonal entry).
-    pub fn diagonal_entry(&self, i: usize) -> f64 {
-        let (idx, val) = self.row(i);
-        idx.binary_search(&(i as u32)).map_or(0.0, |p| val[p])
-    }
-
-    /// The diagonal (zero where a row has no diagonal entry).
-    pub fn diagonal(&self) -> Vec<f64> {
-        (0..self.rows)
-            .into_par_iter()
-            .with_min_len(CHUNK)
-            .map(|i| self.diagonal_entry(i))
-            .collect()
-    }
-
-    /// The transpose, columns sorted.
-    ///
-    /// In parallel by ranges of the output's rows (this matrix's columns),
-    /// one range a thread: each reads every entry and keeps those of its
-    /// range, so it alone writes its part of the output, and the result is
-    /// the same for any number of threads. The reads are sequential and
-    /// cheap beside the scattered writes, which the ranges share out.
-    pub fn transpose(&self) -> Csr {
-        let parts = rayon::current_num_threads()
-            .min(self.cols.div_ceil(CHUNK))
-            .max(1);
-        let bounds: Vec<usize> = (0..=parts).map(|k| k * self.cols / parts).collect();
-        // each range's row lengths, ptr[j + 1] = the entries of column j
-        let mut ptr = vec![0usize; self.cols + 1];
-        split_by(&mut ptr[1..], &bounds)
-            .into_par_iter()
-            .for_each(|(lo, counts)| {
-                let hi = lo + counts.len();
-                for &j in &self.idx {
-                    let j = j as usize;
-                    if (lo..hi).contains(&j) {
-                        counts[j - lo] += 1;
-                    }
-                }
-            });
-        for j in 0..self.cols {
-            ptr[j + 1] += ptr[j];
-        }
-        let mut idx = vec![0u32; self.nnz()];
-        let mut val = vec![0.0; self.nnz()];
-        let starts: Vec<usize> = bounds.iter().map(|&b| ptr[b]).collect();
-        split_by(&mut idx, &starts)
-            .into_par_iter()
-            .zip(split_by(&mut val, &starts))
-            .zip(bounds.par_windows(2))
-            .for_each(|(((base, idx), (_, val)), range)| {
-                let (lo, hi) = (range[0], range[1]);
-                let mut fill: Vec<usize> = ptr[lo..hi].iter().map(|&p| p - base).collect();
-                for i in 0..self.rows {
-                    let (ri, rv) = self.row(i);
-                    for (&j, &a) in ri.iter().zip(rv) {
-                        let j = j as usize;
-                        if (lo..hi).contains(&j) {
-                            let p = &mut fill[j - lo];
-                            idx[*p] = i as u32;
-                            val[*p] = a;
-                            *p += 1;
-                        }
-                    }
-                }
-            });
-        Csr {
-            rows: self.cols,
-            cols: self.rows,
-            ptr,
-            idx,
-            val,
-        }
-    }
-
-    /// C = A B (Gustavson's row-by-row product, rows in parallel).
-    pub fn multiply(&self, b: &Csr) -> Csr {
-        assert_eq!(self.cols, b.rows);
-        build_rows(
-            self.rows,
-            b.cols,
-            || RowAcc::new(b.cols),
-            |i, acc| {
-                let (ai, av) = self.row(i);
-                for (&k, &a) in ai.iter().zip(av) {
-                    let (bi, bv) = b.row(k as usize);
-                    for (&j, &bb) in bi.iter().zip(bv) {
-                        acc.add(j, a * bb);
-                    }
-                }
-            },
-        )
-    }
-
-    /// The lower triangle in compressed columns, for a symmetric matrix: row i
-    /// of A restricted to columns ≥ i is column i of the lower triangle.
-    fn lower_pattern(&self) -> (LowerPattern, Vec<f64>) {
-        let mut col_ptr = vec![0];
-        let mut row_idx = vec![];
-        let mut values = vec![];
-        for i in 0..self.rows {
-            let (ri, rv) = self.row(i);
-            for (&j, &a) in ri.iter().zip(rv) {
-                if j as usize >= i {
-                    row_idx.push(j as usize);
-                    values.push(a);
-                }
-            }
-            col_ptr.push(row_idx.len());
-        }
-        (
-            LowerPattern {
-                n: self.rows,
-                col_ptr,
-                row_idx,
-            },
-            values,
-        )
-    }
-}
-
-/// The rows of a symmetric matrix, as [`lanczos_estimate`] reads them: a
-/// [`Csr`], or K in the assembly's own storage.
-pub trait RowDot: Sync {
-    /// Rows (and columns).
-    fn rows(&self) -> usize;
-    /// Row i times x, its terms summed in column order.
-    fn row_dot(&self, i: usize, x: &[f64]) -> f64;
-}
-
-impl RowDot for Csr {
-    fn rows(&self) -> usize {
-        self.rows
-    }
-
-    #[inline]
-    fn row_dot(&self, i: usize, x: &[f64]) -> f64 {
-        Csr::row_dot(self, i, x)
-    }
-}
-
-/// `v` cut at the offsets `at` (from `at[0]` to the last, increasing), each
-/// piece with the offset it starts at.
-fn split_by<'a, T>(mut v: &'a mut [T], at: &[usize]) -> Vec<(usize, &'a mut [T])> {
-    let mut pieces = Vec::with_capacity(at.len().saturating_sub(1));
-    v = &mut v[at[0]..];
-    for w in at.windows(2) {
-        let (piece, rest) = v.split_at_mut(w[1] - w[0]);
-        pieces.push((w[0], piece));
-        v = rest;
-    }
-    pieces
-}
-
-/// Where the terms of one row of a sparse product are summed (each
-/// accumulator's `add` adds a column's terms in the order they come,
-/// starting from +0, so the same bits whichever accumulator sums them):
-/// [`RowSum::finish`] hands the row's entries over in increasing column
-/// order and starts the next row.
-trait RowSum {
-    /// Appends the row's entries to `idx` and `val`; returns how many.
-    fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize;
-}
-
-/// A dense accumulator for one row of a sparse product: the columns touched
-/// in order of first touch, and each column's sum beside whether it is
-/// touched (one cache line for both: the Galerkin product at 10⁶ nodes,
-/// 242 → 223 ms, medians of 8, against two vectors). For rows of many
-/// terms in few columns.
-struct RowAcc {
-    slot: Vec<(f64, bool)>,
-    cols: Vec<u32>,
-}
-
-impl RowAcc {
-    fn new(cols: usize) -> Self {
-        RowAcc {
-            slot: vec![(0.0, false); cols],
-            cols: Vec::new(),
-        }
-    }
-}
-
-impl RowAcc {
-    #[inline]
-    fn add(&mut self, j: u32, v: f64) {
-        let s = &mut self.slot[j as usize];
-        if !s.1 {
-            s.1 = true;
-            self.cols.push(j);
-        }
-        s.0 += v;
-    }
-}
-
-impl RowSum for RowAcc {
-    fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
-        self.cols.sort_unstable();
-        for &j in &self.cols {
-            idx.push(j);
-            let s = &mut self.slot[j as usize];
-            val.push(s.0);
-            *s = (0.0, false);
-        }
-        let len = self.cols.len();
-        self.cols.clear();
-        len
-    }
-}
-
-/// The entries of one short row in order of first touch, found by a linear
-/// search: for rows of few terms (the prolongator's, one term per entry of
-/// A's row), where a dense accumulator as wide as the product costs a cache
-/// miss a term and a sort of its columns.
-#[derive(Default)]
-struct ShortRow(Vec<(u32, f64)>);
-
-impl ShortRow {
-    #[inline]
-    fn add(&mut self, j: u32, v: f64) {
-        match self.0.iter_mut().find(|e| e.0 == j) {
-            Some(e) => e.1 += v,
-            None => self.0.push((j, 0.0 + v)),
-        }
-    }
-}
-
-impl RowSum for ShortRow {
-    fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
-        // few entries, nearly in order: an insertion sort
-        let e = &mut self.0;
-        for k in 1..e.len() {
-            let mut m = k;
-            while m > 0 && e[m - 1].0 > e[m].0 {
-                e.swap(m - 1, m);
-                m -= 1;
-            }
-        }
-        idx.extend(e.iter().map(|e| e.0));
-        val.extend(e.iter().map(|e| e.1));
-        let len = e.len();
-        e.clear();
-        len
-    }
-}
-
-/// A sparse matrix built row by row: `row(i, acc)` adds the terms of row i
-/// into `acc` (in an order that depends on i alone). Rows are built in
-/// parallel by fixed chunks, each with its own accumulator made by
-/// `make_acc`, then joined in order, so the result is the same for any
-/// number of threads; columns are sorted within each row.
-fn build_rows<A, F>(rows: usize, cols: usize, make_acc: impl Fn() -> A + Sync + Send, row: F) -> Csr
-where
-    A: RowSum,
-    F: Fn(usize, &mut A) + Sync,
-{
-    let chunks: Vec<(Vec<usize>, Vec<u32>, Vec<f64>)> = (0..rows.div_ceil(CHUNK))
-        .into_par_iter()
-        // one accumulator a task, not a chunk: a dense one is as wide as the
-        // product (at 10⁶ nodes the Galerkin product's is 1.8 MB, which was
-        // zeroed for each of 245 chunks), and every row leaves it empty again
-        .map_init(make_acc, |acc, c| {
-            let range = c * CHUNK..((c + 1) * CHUNK).min(rows);
-            let mut lens = Vec::with_capacity(range.len());
-            let (mut idx, mut val) = (Vec::new(), Vec::new());
-            for i in range {
-                row(i, acc);
-                lens.push(acc.finish(&mut idx, &mut val));
-            }
-            (lens, idx, val)
-        })
-        .collect();
-    let mut ptr = Vec::with_capacity(rows + 1);
-    ptr.push(0);
-    for (lens, ..) in &chunks {
-        for l in lens {
-            ptr.push(ptr.last().unwrap() + l);
-        }
-    }
-    // the chunks' entries copied to their places in parallel (at 10⁶ nodes
-    // the prolongator's are 30 MB, which one thread copied, and faulted in)
-    let nnz = ptr[rows];
-    let starts: Vec<usize> = (0..=chunks.len())
-        .map(|c| ptr[(c * CHUNK).min(rows)])
-        .collect();
-    let (mut idx, mut val) = (vec![0u32; nnz], vec![0.0; nnz]);
-    split_by(&mut idx, &starts)
-        .into_par_iter()
-        .zip(split_by(&mut val, &starts))
-        .zip(&chunks)
-        .for_each(|(((_, idx), (_, val)), (_, ci, cv))| {
-            idx.copy_from_slice(ci);
-            val.copy_from_slice(cv);
-        });
-    Csr {
-        rows,
-        cols,
-        ptr,
-        idx,
-        val,
-    }
-}
-
-/// Row I of R A, a sparse vector over the fine unknowns: its entries in
-/// order of first touch, and where each one is in that list (`NONE` for
-/// the columns not touched).
-struct SparseRow {
-    at: Vec<u32>,
-    entries: Vec<(u32, f64)>,
-}
-
-impl SparseRow {
-    const NONE: u32 = u32::MAX;
-
-    fn new(cols: usize) -> Self {
-        SparseRow {
-            at: vec![Self::NONE; cols],
-            entries: Vec::new(),
-        }
-    }
-
-    #[inline]
-    fn add(&mut self, j: u32, v: f64) {
-        let k = &mut self.at[j as usize];
-        if *k == Self::NONE {
-            *k = self.entries.len() as u32;
-            self.entries.push((j, 0.0 + v));
-        } else {
-            self.entries[*k as usize].1 += v;
-        }
-    }
-}
-
-/// The two accumulators of a [`galerkin`] row: R A's, then R A P's.
-struct GalerkinAcc {
-    ra: SparseRow,
-    rap: RowAcc,
-}
-
-impl RowSum for GalerkinAcc {
-    fn finish(&mut self, idx: &mut Vec<u32>, val: &mut Vec<f64>) -> usize {
-        self.rap.finish(idx, val)
-    }
-}
-
-/// The Galerkin product R A P, row by row without forming A P: row I of
-/// R A first, t_j = Σ_i R_Ii a_ij over the fine rows i of R's row I, then
-/// Σ_j t_j P_jJ. Each fine j is reached from several i of the aggregate's
-/// neighbourhood, so this reads P's row j once a coarse row instead of once
-/// an (i, j) pair: on the finest level at 10⁶ nodes (table surface),
-/// 2.5 × 10⁷ terms into R A and 1.3 × 10⁷ into R A P, against 6.9 × 10⁷
-/// into R A P, and 140 ms against 200 ms on 2 cores (3 runs each, side by
-/// side in one process).
-fn galerkin(r: &Csr, a: &Csr, p: &Csr) -> Csr {
-    build_rows(
-        r.rows,
-        p.cols,
-        || GalerkinAcc {
-            ra: SparseRow::new(a.cols),
-            rap: RowAcc::new(p.cols),
-        },
-        |ci, acc| {
-            let (ri, rv) = r.row(ci);
-            for (&i, &w) in ri.iter().zip(rv) {
-                let (ai, av) = a.row(i as usize);
-                for (&j, &v) in ai.iter().zip(av) {
-                    acc.ra.add(j, w * v);
-                }
-            }
-            let GalerkinAcc { ra, rap } = acc;
-            for &(j, t) in &ra.entries {
-                ra.at[j as usize] = SparseRow::NONE;
-                let (pi, pv) = p.row(j as usize);
-                for (&cj, &q) in pi.iter().zip(pv) {
-                    rap.add(cj, t * q);
-                }
-            }
-            ra.entries.clear();
-        },
-    )
-}
-
-/// Σ x_i y_i over fixed-size chunks added in order: the same result for any
-/// number of threads.
-pub fn dot(x: &[f64], y: &[f64]) -> f64 {
-    x.par_chunks(CHUNK)
-        .zip(y.par_chunks(CHUNK))
-        .map(|(a, b)| a.iter().zip(b).map(|(p, q)| p * q).sum::<f64>())
-        .collect::<Vec<f64>>()
-        .iter()
-        .sum()
-}
-
 /// 1/a_ii and a Gershgorin bound max_i Σ_j |a_ij| / a_ii of ρ(D⁻¹A).
 /// A non-positive or non-finite diagonal means K is not SPD.
 fn gershgorin(a: &Csr) -> Result<(Vec<f64>, f64), LinearError> {
@@ -1114,7 +661,7 @@ fn prolongator(a: &Csr, agg: &[u32], count: usize, dinv: &[f64], rho: f64) -> Cs
     }
     let scale: Vec<f64> = size.iter().map(|&s| 1.0 / (s as f64).sqrt()).collect();
     let omega = 4.0 / (3.0 * rho);
-    build_rows(a.rows, count, ShortRow::default, |i, acc| {
+    from_short_rows(a.rows, count, |i, acc| {
         let (ai, av) = a.row(i);
         let w = omega * dinv[i];
         for (&j, &v) in ai.iter().zip(av) {
@@ -1123,6 +670,14 @@ fn prolongator(a: &Csr, agg: &[u32], count: usize, dinv: &[f64], rho: f64) -> Cs
             acc.add(g, (delta - w * v) * scale[g as usize]);
         }
     })
+}
+
+/// The lower triangle of the symmetric `a` for its Cholesky factor: the
+/// pattern and the values.
+fn lower_values(a: &Csr) -> (LowerPattern, Vec<f64>) {
+    let (pattern, at) = lower_triangle(a);
+    let values = at.iter().map(|&p| a.val[p as usize]).collect();
+    (pattern, values)
 }
 
 /// One level below the finest: its operator and how to reach it.
@@ -1259,6 +814,7 @@ impl Hierarchy {
     ///
     /// `safe` takes ℓ1 smoothers, with a true bound of their ρ, instead of
     /// Jacobi with the Lanczos estimate (see [`Hierarchy::safe`]).
+    #[cfg(test)]
     pub fn build(a: &Csr, safe: bool) -> Result<Self, LinearError> {
         Self::build_with(a, safe, || None)
     }
@@ -1306,7 +862,7 @@ impl Hierarchy {
             levels.push(Level { p, r, coarse });
         }
         let last = levels.last().map_or(a, |l| &l.coarse);
-        let (pattern, values) = last.lower_pattern();
+        let (pattern, values) = lower_values(last);
         let mut chol = Cholesky::analyse(pattern, faer::Par::Seq)?;
         chol.factorize(&values)?;
         Ok(Hierarchy {
@@ -1332,6 +888,7 @@ impl Hierarchy {
     /// Keeps the aggregates and prolongators; recomputes the Galerkin
     /// products R A P, the smoothers and the coarse factor for the new `a`
     /// (same pattern as at [`Hierarchy::build`]).
+    #[cfg(test)]
     pub fn refresh(&mut self, a: &Csr) -> Result<(), LinearError> {
         self.refresh_with(a, None)
     }
@@ -1348,7 +905,7 @@ impl Hierarchy {
             level.coarse = galerkin(&level.r, op, &level.p);
         }
         let op = self.levels.last().map_or(a, |l| &l.coarse);
-        let (_, values) = op.lower_pattern();
+        let (_, values) = lower_values(op);
         self.coarse.factorize(&values)
     }
 
@@ -1447,7 +1004,7 @@ impl Hierarchy {
             let e_k = &mut above[k - 1];
             self.levels[k].p.spmv(&below[0], e_k);
             let (rhs_k, res_k) = (&mut nw.rhs[k - 1], &mut nw.res[k - 1]);
-            residual(&self.levels[k - 1].coarse, rhs_k, e_k, res_k);
+            self.levels[k - 1].coarse.residual(rhs_k, e_k, res_k);
             // rhs_k is read no more: the V-cycle's correction goes there
             cycle(
                 k,
@@ -1494,7 +1051,7 @@ fn cycle(
         .split_first_mut()
         .expect("a work set per level above the coarsest");
     pre_smooth(a, &smoothers[l], b, &mut w.x, &mut w.d);
-    residual(a, b, &w.x, &mut w.r);
+    a.residual(b, &w.x, &mut w.r);
     levels[l].r.spmv(&w.r, &mut w.coarse_b);
     cycle(
         l + 1,
@@ -1514,16 +1071,6 @@ fn cycle(
         }
     });
     post_smooth(a, &smoothers[l], b, &mut w.x, &mut w.d, out);
-}
-
-/// r = b − A x.
-fn residual(a: &Csr, b: &[f64], x: &[f64], r: &mut [f64]) {
-    r.par_chunks_mut(CHUNK).enumerate().for_each(|(c, rs)| {
-        for (k, ri) in rs.iter_mut().enumerate() {
-            let i = c * CHUNK + k;
-            *ri = b[i] - a.row_dot(i, x);
-        }
-    });
 }
 
 /// The coefficients (c1, c2) of Chebyshev step k (Saad, *Iterative Methods
@@ -1623,14 +1170,6 @@ fn smooth_step(a: &Csr, s: &Smoother, b: &[f64], x: &[f64], d: &mut [f64], c1: f
     s.blocks.correct(a, dinv, b, Some(x), c2, d);
 }
 
-/// x += d.
-fn add_into(x: &mut [f64], d: &[f64]) {
-    x.par_iter_mut()
-        .zip(d.par_iter())
-        .with_min_len(CHUNK)
-        .for_each(|(xi, di)| *xi += di);
-}
-
 /// Why a preconditioned CG solve stopped without a solution.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum CgFailure {
@@ -1682,7 +1221,7 @@ pub fn pcg(
     let CgWork { r, z, p, q } = cg;
     match r0 {
         Some(r0) => r.copy_from_slice(r0),
-        None => residual(a, b, x, r),
+        None => a.residual(b, x, r),
     }
     let mut norm = dot(r, r).sqrt();
     let target = stop.absolute.max(stop.forcing * norm);
@@ -1969,7 +1508,7 @@ mod tests {
                 stop,
             );
             let mut r = vec![0.0; 3600];
-            residual(&a, &b, &x, &mut r);
+            a.residual(&b, &x, &mut r);
             (used, dot(&r, &r).sqrt())
         };
         let (exact, _) = solve(0.0, 200);
@@ -2016,56 +1555,6 @@ mod tests {
                 })
         };
         assert_eq!(run(1), run(3));
-    }
-
-    /// The transpose by ranges of columns is the entry-by-entry one, the
-    /// same for any number of threads (and so of ranges), and undoes itself.
-    #[test]
-    fn transpose_moves_every_entry_and_undoes_itself() {
-        // 3000 × 10 000, about 7 entries a row, some rows and columns empty
-        let (rows, cols) = (3000usize, 10_000usize);
-        let mut ptr = vec![0];
-        let (mut idx, mut val) = (vec![], vec![]);
-        for i in 0..rows {
-            let mut row: Vec<u32> = (0..(i * 7 % 15))
-                .map(|k| ((i * 7919 + k * 104_729) % cols) as u32)
-                .collect();
-            row.sort_unstable();
-            row.dedup();
-            for &j in &row {
-                idx.push(j);
-                val.push(i as f64 + j as f64 / 16_384.0);
-            }
-            ptr.push(idx.len());
-        }
-        let a = Csr {
-            rows,
-            cols,
-            ptr,
-            idx,
-            val,
-        };
-        let on = |threads: usize| {
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap()
-                .install(|| a.transpose())
-        };
-        let t = on(3);
-        assert_eq!((t.rows, t.cols, t.nnz()), (cols, rows, a.nnz()));
-        for i in 0..rows {
-            let (ri, rv) = a.row(i);
-            for (&j, &v) in ri.iter().zip(rv) {
-                let (ti, tv) = t.row(j as usize);
-                let p = ti.binary_search(&(i as u32)).expect("entry moved");
-                assert_eq!(tv[p], v);
-            }
-        }
-        assert!((0..cols).all(|j| t.row(j).0.windows(2).all(|w| w[0] < w[1])));
-        assert_eq!(on(1), t);
-        assert_eq!(on(2), t);
-        assert_eq!(on(3).transpose(), a);
     }
 
     /// The 5-point Laplacian of [`laplacian`] (n × n) plus s u uᵀ for each

@@ -29,9 +29,9 @@ use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::amg::RowDot;
 use super::mesh::{Cell, Mesh};
 use super::metric::MetricError;
+use super::sparse::RowDot;
 use super::surface::{Surface, beltrami_of_jet, height_gradient};
 use super::target_metric::{DEGENERATE_AREA, Diffusion, TargetError, TargetMetric, diffusion};
 

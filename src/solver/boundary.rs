@@ -18,10 +18,11 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::amg::{self, CgFailure, Csr, Hierarchy, dot};
+use super::amg::{self, CgFailure, Hierarchy};
 use super::assembly::Assembly;
-use super::linear::{Cholesky, LinearError, LowerPattern};
+use super::linear::{Cholesky, LinearError, lower_triangle};
 use super::mesh::{Mesh, Topology};
+use super::sparse::{Csr, dot};
 use super::surface::Domain;
 
 /// How boundary nodes may move.
@@ -697,30 +698,8 @@ impl std::fmt::Debug for ReducedSystem {
 /// The direct path's method for `matrix`: the symbolic Cholesky factorisation
 /// of its pattern (done once), and where each entry of its lower triangle is.
 fn direct_method(matrix: &Csr, par: faer::Par) -> Result<Method, LinearError> {
-    let count = matrix.rows;
-    // K is symmetric: column jj of its lower triangle is row jj's
-    // entries at columns ≥ jj, already sorted
-    let mut col_ptr = vec![0];
-    let mut row_idx = vec![];
-    let mut lower = vec![];
-    for jj in 0..count {
-        for p in matrix.ptr[jj]..matrix.ptr[jj + 1] {
-            let ii = matrix.idx[p] as usize;
-            if ii >= jj {
-                row_idx.push(ii);
-                lower.push(p as u32);
-            }
-        }
-        col_ptr.push(row_idx.len());
-    }
-    let chol = Cholesky::analyse(
-        LowerPattern {
-            n: count,
-            col_ptr,
-            row_idx,
-        },
-        par,
-    )?;
+    let (pattern, lower) = lower_triangle(matrix);
+    let chol = Cholesky::analyse(pattern, par)?;
     // one CG iteration: a solve with L Lᵀ and a multiply by K_ff
     let solve = 2.0 * chol.factor_nnz() as f64;
     let refactor_cost = chol.factorisation_in_solves() * solve / (solve + matrix.nnz() as f64);
@@ -848,6 +827,7 @@ impl ReducedSystem {
 
     /// Whether this system's multigrid hierarchies are safe (false on the
     /// direct path).
+    #[cfg(test)]
     pub fn is_safe(&self) -> bool {
         matches!(self.method, Method::Multigrid { safe: true, .. })
     }

@@ -36,6 +36,8 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side, Spec};
 
+use super::sparse::Csr;
+
 /// Why a linear solve failed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum LinearError {
@@ -72,6 +74,31 @@ impl LowerPattern {
     fn symbolic(&self) -> SymbolicSparseColMatRef<'_, usize> {
         SymbolicSparseColMatRef::new_checked(self.n, self.n, &self.col_ptr, None, &self.row_idx)
     }
+}
+
+/// The lower triangle of the symmetric matrix `a` in compressed columns
+/// (row i of A restricted to columns ≥ i is column i of the lower triangle,
+/// already sorted), and where each of its entries is in `a.val`.
+pub(crate) fn lower_triangle(a: &Csr) -> (LowerPattern, Vec<u32>) {
+    let mut col_ptr = vec![0];
+    let mut row_idx = vec![];
+    let mut at = vec![];
+    for i in 0..a.rows {
+        for p in a.ptr[i]..a.ptr[i + 1] {
+            let j = a.idx[p] as usize;
+            if j >= i {
+                row_idx.push(j);
+                at.push(p as u32);
+            }
+        }
+        col_ptr.push(row_idx.len());
+    }
+    let pattern = LowerPattern {
+        n: a.rows,
+        col_ptr,
+        row_idx,
+    };
+    (pattern, at)
 }
 
 /// How much faster a supernodal factorisation runs per multiply-add than a

@@ -7,16 +7,17 @@
 //! about each iteration (the observer may cancel). Nodes move in (u, v) only,
 //! so they stay exactly on the surface. All types are `Send`.
 
-pub mod amg;
+pub(crate) mod amg;
 pub mod assembly;
-pub mod boundary;
+pub(crate) mod boundary;
 pub mod generate;
-pub mod linear;
+pub(crate) mod linear;
 pub mod mesh;
 pub mod metric;
 pub mod ordering;
 pub mod picard;
 pub mod quality;
+pub(crate) mod sparse;
 pub mod surface;
 pub mod target_metric;
 mod trig;
