@@ -18,9 +18,11 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::amg::{self, CgFailure, Hierarchy};
 use super::assembly::Assembly;
-use super::linear::{Cholesky, LinearError, lower_triangle};
+use super::linear::LinearError;
+use super::linear::amg::{self, CycleWork, Hierarchy, VCycle};
+use super::linear::cholesky::{Cholesky, lower_triangle};
+use super::linear::pcg::{self, CgFailure, CgStop, CgWork};
 use super::mesh::{Mesh, Topology};
 use super::sparse::{Csr, dot};
 use super::surface::Domain;
@@ -237,7 +239,8 @@ pub struct Workspace {
     /// The residual b − K_ff x of the warm start, every column, when the
     /// refill formed it (see [`ReducedSystem::refill`]).
     residual: Vec<f64>,
-    multigrid: amg::Workspace,
+    cg: CgWork,
+    cycle: CycleWork,
     direct: DirectWork,
     /// The Lanczos estimate of ρ(D⁻¹K) (NaN when it failed) for the K of an
     /// [`Assembly::version`], made by the first setup that needs it: every
@@ -973,7 +976,8 @@ impl ReducedSystem {
             x,
             start,
             residual,
-            multigrid,
+            cg,
+            cycle,
             direct,
             k_estimate,
         } = ws;
@@ -992,7 +996,7 @@ impl ReducedSystem {
         if self.is_multigrid() {
             // K_ff is a principal submatrix of K when each unknown is one node
             let k = matches!(self.refill, Refill::Rows).then_some((asm, k_estimate));
-            match self.solve_multigrid(x, start, multigrid, refilled.finest_bound, r0, k) {
+            match self.solve_multigrid(x, start, (cg, cycle), refilled.finest_bound, r0, k) {
                 // CG failed on the safe hierarchy too (it cannot break down
                 // in exact arithmetic, but may run out of iterations): the
                 // direct path solves any SPD system, for the rest of the run
@@ -1023,7 +1027,7 @@ impl ReducedSystem {
     ///
     /// With [`Refill::Rows`] the same pass also forms CG's initial residual
     /// b − K_ff x₀ of every coordinate into `residual` from the warm start
-    /// x₀ in `warm` (the sums of [`amg::Csr::spmv`]'s rows, in the same
+    /// x₀ in `warm` (the sums of [`Csr::spmv`]'s rows, in the same
     /// order, so the same bits), which saves the solve a product with K_ff;
     /// and with a multigrid hierarchy kept as it is, it writes 1/a_ii into
     /// the finest smoother and returns the Gershgorin bound for
@@ -1199,7 +1203,7 @@ impl ReducedSystem {
         &mut self,
         x: &mut [f64],
         start: &mut Vec<f64>,
-        ws: &mut amg::Workspace,
+        (cg, cycle): (&mut CgWork, &mut CycleWork),
         mut finest_bound: Option<Result<f64, LinearError>>,
         mut r0: Option<&[f64]>,
         mut k: Option<(&Assembly, &mut Option<(u64, f64)>)>,
@@ -1260,9 +1264,9 @@ impl ReducedSystem {
             // the run's first solve starts from the input mesh, not from a
             // prediction: its error is the whole first step, smooth
             let cg_start = if self.stats.cg_solves == 0 {
-                amg::Start::MayNest
+                pcg::Start::MayNest
             } else {
-                amg::Start::AsGiven
+                pcg::Start::AsGiven
             };
             for k in 0..self.coords.len() {
                 let cols = k * m..(k + 1) * m;
@@ -1273,12 +1277,13 @@ impl ReducedSystem {
                     continue;
                 }
                 let r0 = residuals.map(|r| &r[cols.clone()]);
-                let stop = amg::CgStop {
+                let stop = CgStop {
                     absolute: MG_RTOL * bnorm,
                     forcing: MG_FORCING,
                     max_iterations: self.mg_max_iterations,
                 };
-                match amg::pcg(matrix, h, ws, (b, r0), (&mut x[cols], cg_start), stop) {
+                let mut m = VCycle::new(h, cycle);
+                match pcg::pcg(matrix, &mut m, cg, (b, r0), (&mut x[cols], cg_start), stop) {
                     Ok(u) => {
                         used = used.max(u);
                         self.stats.cg_solves += 1;
@@ -1514,20 +1519,29 @@ mod tests {
             assert_eq!(sys.coords.len(), 1);
             // the same system again from the input, with and without the start
             let mut counts = vec![];
-            for start in [amg::Start::MayNest, amg::Start::AsGiven] {
+            for start in [pcg::Start::MayNest, pcg::Start::AsGiven] {
                 let mut x: Vec<f64> = (0..m)
                     .map(|ii| mesh.uv[sys.nodes[sys.node_start[ii]]][c])
                     .collect();
                 let b = &sys.rhs[..m];
-                let stop = amg::CgStop {
+                let stop = CgStop {
                     absolute: MG_RTOL * dot(b, b).sqrt(),
                     forcing: MG_FORCING,
                     max_iterations: MG_MAX_ITERATIONS,
                 };
                 let mut h = Hierarchy::build(&sys.matrix, false).unwrap();
-                let ws = &mut amg::Workspace::default();
+                let (mut cycle, mut cg) = (CycleWork::default(), CgWork::default());
+                let mut m = VCycle::new(&mut h, &mut cycle);
                 counts.push(
-                    amg::pcg(&sys.matrix, &mut h, ws, (b, None), (&mut x, start), stop).unwrap(),
+                    pcg::pcg(
+                        &sys.matrix,
+                        &mut m,
+                        &mut cg,
+                        (b, None),
+                        (&mut x, start),
+                        stop,
+                    )
+                    .unwrap(),
                 );
                 for (ii, xi) in x.iter().enumerate() {
                     let got = out[sys.nodes[sys.node_start[ii]]][c];

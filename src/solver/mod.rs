@@ -7,7 +7,6 @@
 //! about each iteration (the observer may cancel). Nodes move in (u, v) only,
 //! so they stay exactly on the surface. All types are `Send`.
 
-pub(crate) mod amg;
 pub mod assembly;
 pub(crate) mod boundary;
 pub mod generate;

@@ -1,29 +1,10 @@
-//! Linear solves of the grid equations: K a = b on the free nodes.
-//!
-//! K is symmetric positive definite on the free nodes (it is a stiffness
-//! matrix with at least one Dirichlet node per connected component). We use a
-//! sparse Cholesky factorisation (faer, supernodal or simplicial as faer
-//! chooses, approximate-minimum-degree ordering): the **symbolic** analysis
-//! (ordering, elimination tree, the pattern of L) is done once per free-node
-//! set, since the sparsity pattern never changes between Picard iterations;
-//! each iteration refills K's values and redoes only the numeric factorisation.
-//! Both coordinates share K, so with the same free set for u and v one
-//! factorisation serves two right-hand sides; with sliding boundaries the free
-//! sets differ and each coordinate has its own factorisation.
-//!
-//! **Which solver, by measurement.** This module serves the small systems.
-//! Sparse Cholesky's fill grows faster than the mesh (nested-dissection
-//! orderings give O(n log n) entries and O(n^1.5) work on 2-D meshes; faer's
-//! AMD measured 148 M factor entries and 5.2 s a Picard iteration at 10⁶
-//! nodes, 2.8 GB peak), while CG with a multigrid preconditioner
-//! ([`super::amg`]) costs O(n) per iteration with a count that hardly grows
-//! (7–11 per solve from 10⁴ to 10⁶ nodes, warm-started). The two meet near
-//! 3 × 10⁴ unknowns (the figures are in [`super::boundary::LinearSolver`]):
-//! above [`super::boundary::DIRECT_MAX_UNKNOWNS`] the reduced systems of
-//! quadrilateral meshes use multigrid CG, below it (and on meshes with
-//! triangles, see [`super::boundary::LinearSolver::Auto`]) this
-//! factorisation, reused as a CG preconditioner over Picard iterations,
-//! which brings CG to the tolerance in a few iterations and is as fast there.
+//! Sparse Cholesky factorisation (faer, supernodal or simplicial as faer
+//! chooses, approximate-minimum-degree ordering) of an SPD matrix whose
+//! pattern never changes: the **symbolic** analysis (ordering, elimination
+//! tree, the pattern of L) is done once, each new matrix redoes only the
+//! numeric factorisation. The direct strategy factorises its systems with
+//! it, and reuses a factor as CG's preconditioner; the multigrid hierarchy
+//! solves its coarsest level with it.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{
@@ -36,26 +17,8 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side, Spec};
 
-use super::sparse::Csr;
-
-/// Why a linear solve failed.
-#[derive(Clone, Debug, PartialEq, thiserror::Error)]
-pub enum LinearError {
-    #[error(
-        "the stiffness matrix is not positive definite (pivot {pivot} of the reduced system): a cell's target metric is degenerate or a node is unconstrained"
-    )]
-    NotPositiveDefinite { pivot: usize },
-    #[error("sparse factorisation failed: {0}")]
-    Factorisation(String),
-    #[error(
-        "conjugate gradients broke down at iteration {iteration} (pᵀKp ≤ 0 or not finite): the stiffness matrix or its preconditioner is not positive definite"
-    )]
-    Breakdown { iteration: usize },
-    #[error(
-        "conjugate gradients did not converge in {iterations} iterations (residual {residual:e})"
-    )]
-    NotConverged { iterations: usize, residual: f64 },
-}
+use super::super::sparse::Csr;
+use super::error::LinearError;
 
 /// A symmetric matrix pattern in compressed-column form, lower triangle only
 /// (row ≥ column), rows sorted within each column.
