@@ -760,7 +760,7 @@ impl Assembly {
 }
 
 /// K's rows for the Lanczos estimate of ρ(D⁻¹K) that every reduced system's
-/// multigrid setup can use (see [`super::amg::lanczos_estimate`]).
+/// multigrid setup can use (see [`super::linear::amg::lanczos_estimate`]).
 impl RowDot for Assembly {
     fn rows(&self) -> usize {
         self.row_start.len() - 1

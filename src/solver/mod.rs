@@ -8,7 +8,7 @@
 //! so they stay exactly on the surface. All types are `Send`.
 
 pub mod assembly;
-pub(crate) mod boundary;
+pub(crate) mod constraints;
 pub mod generate;
 pub(crate) mod linear;
 pub mod mesh;
@@ -16,6 +16,7 @@ pub mod metric;
 pub mod ordering;
 pub mod picard;
 pub mod quality;
+pub(crate) mod reduced;
 pub(crate) mod sparse;
 pub mod surface;
 pub mod target_metric;
@@ -27,7 +28,8 @@ use serde::{Deserialize, Serialize};
 use assembly::AssemblyError;
 
 pub use assembly::Quadrature;
-pub use boundary::{BoundaryCondition, LinearSolver};
+pub use constraints::BoundaryCondition;
+pub use linear::{LinearError, LinearSolver, LinearStats};
 pub use mesh::{Cell, Mesh, MeshError};
 pub use picard::{
     Control, IterationInfo, IterationRecord, NoProgress, Progress, StopReason, StopRule,
@@ -127,7 +129,7 @@ pub struct SolverStats {
     /// Linear systems per iteration (1 when u and v share the free set, else 2).
     pub systems: usize,
     /// Factorisations and preconditioned-CG work over the run.
-    pub linear: boundary::LinearStats,
+    pub linear: LinearStats,
     pub matrix_nnz: usize,
     pub factor_nnz: usize,
     /// Colours of the parallel assembly.

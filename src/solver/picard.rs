@@ -41,9 +41,11 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
-use super::boundary::{Constraints, LinearSolver, LinearStats, ReducedSystem, Workspace};
+use super::constraints::Constraints;
+use super::linear::LinearSolver;
 use super::mesh::{Cell, CellState, Mesh, Topology, cell_state};
 use super::quality::{self, QualitySummary};
+use super::reduced::ReducedSystems;
 use super::surface::Surface;
 use super::target_metric::{Seams, reference_positions};
 use super::{Adapted, Params, PhaseSeconds, Report, SolveError, SolverStats};
@@ -260,9 +262,7 @@ pub struct Stepper<'a> {
     constraints: Constraints,
     seams: Seams,
     asm: Assembly,
-    systems: Vec<ReducedSystem>,
-    /// The systems' solves share one set of work vectors.
-    workspace: Workspace,
+    systems: ReducedSystems,
     eparams: ElementParams,
     /// The quality of the input mesh.
     pub initial: QualitySummary,
@@ -311,31 +311,9 @@ impl<'a> Stepper<'a> {
         let seams = Seams::from_twins(&constraints.twin, &mesh.uv);
         topology.forget_edges();
         let asm = Assembly::new(mesh, params.quadrature);
-        // one system for both coordinates when their Dirichlet sets agree
-        let groups = if constraints.same_for_both() {
-            vec![vec![0, 1]]
-        } else {
-            vec![vec![0], vec![1]]
-        };
-        let systems = groups
-            .into_iter()
-            .map(|coords| {
-                let c = coords[0];
-                ReducedSystem::new(
-                    &asm,
-                    &constraints.fixed[c],
-                    &constraints.twin[c],
-                    coords,
-                    par,
-                    solver,
-                )
-            })
-            .collect::<Result<Vec<_>, _>>()?;
         // see LinearSolver::Auto: triangles start on the safe hierarchies
-        let mut systems = systems;
-        if mesh.cells.iter().any(|c| matches!(c, Cell::Tri(_))) {
-            systems.iter_mut().for_each(ReducedSystem::start_safe);
-        }
+        let safe = mesh.cells.iter().any(|c| matches!(c, Cell::Tri(_)));
+        let systems = ReducedSystems::new(&asm, &constraints, par, solver, safe)?;
         let eparams = ElementParams {
             metric: params.metric,
             c: params.c,
@@ -356,7 +334,6 @@ impl<'a> Stepper<'a> {
             seams,
             asm,
             systems,
-            workspace: Workspace::default(),
             eparams,
             initial,
             next: cur.clone(),
@@ -430,9 +407,9 @@ impl<'a> Stepper<'a> {
     /// CG iterations over 10 iterations, multigrid, table 317² 95 → 86 and
     /// 1001² 56 → 45; the same on the direct path (corkscrew 101 × 51, 400
     /// iterations, 848; Delaunay 2 × 10⁴ nodes, 20 iterations, 306 → 304).
-    /// The residual tolerance decides the accuracy: [`super::boundary::CG_RTOL`]
-    /// or [`super::boundary::MG_RTOL`] of ‖b‖, or where the forcing term
-    /// [`super::boundary::MG_FORCING`] decides (random Delaunay meshes), a
+    /// The residual tolerance decides the accuracy: [`super::linear::direct::CG_RTOL`]
+    /// or [`super::linear::multigrid::MG_RTOL`] of ‖b‖, or where the forcing term
+    /// [`super::linear::multigrid::MG_FORCING`] decides (random Delaunay meshes), a
     /// fraction of this start's residual. On such a mesh both extrapolations
     /// start farther than a_k itself (the early steps relax noise the next
     /// step no longer has), and still take fewer CG iterations than a_k to
@@ -458,17 +435,13 @@ impl<'a> Stepper<'a> {
                     if d == 0.0 { c[i] } else { c[i] + d }
                 });
             });
-        for sys in &mut self.systems {
-            let fixed = &self.constraints.fixed[sys.coords[0]];
-            sys.solve(
-                &self.asm,
-                fixed,
-                self.params.lambda2,
-                &self.cur,
-                &mut self.next,
-                &mut self.workspace,
-            )?;
-        }
+        self.systems.solve(
+            &self.asm,
+            &self.constraints,
+            self.params.lambda2,
+            &self.cur,
+            &mut self.next,
+        )?;
         self.lap(|p| &mut p.linear);
         Ok(())
     }
@@ -657,12 +630,9 @@ pub(super) fn run(
     let solver = SolverStats {
         unknowns: [s.constraints.free_count(0), s.constraints.free_count(1)],
         systems: s.systems.len(),
-        linear: s
-            .systems
-            .iter()
-            .fold(LinearStats::default(), |a, sys| a.combined(sys.stats)),
+        linear: s.systems.stats(),
         matrix_nnz: s.asm.nnz(),
-        factor_nnz: s.systems.iter().map(|sys| sys.factor_nnz()).sum(),
+        factor_nnz: s.systems.factor_nnz(),
         colours: s.asm.colour_count(),
         threads: rayon::current_num_threads(),
         phases: s.phases,
@@ -839,7 +809,7 @@ mod tests {
             .unwrap()
         };
         let (direct, mg) = (run(LinearSolver::Direct), run(LinearSolver::Multigrid));
-        // to the accuracy of the forcing term (boundary::MG_FORCING): within
+        // to the accuracy of the forcing term (linear::multigrid::MG_FORCING): within
         // 1e-5 of the mean spacing (the measured distance is 3.0e-7)
         let d = Builtin::Corkscrew.domain();
         let h = (d.width() * d.height() / mesh.uv.len() as f64).sqrt();
@@ -866,7 +836,7 @@ mod tests {
     /// 72 and 44 before the first solve's nested-iteration start); the
     /// corkscrew's `delaunay:40000:1` over 4 iterations 89 in 8 (11.1 a
     /// solve). Before the smoother's interval [ρ/5, ρ] of
-    /// [`super::super::amg::CHEBYSHEV_LOWER`] (pyamg's [ρ/30, ρ]) they were
+    /// [`super::super::linear::amg::CHEBYSHEV_LOWER`] (pyamg's [ρ/30, ρ]) they were
     /// 4.6, 6.6, 3.75 and 13.4 a solve. The bounds leave about a fifth
     /// more: that smoother (checked), a weaker prolongator or stop rule
     /// crosses them. And the first iteration alone on the raw

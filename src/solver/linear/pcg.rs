@@ -36,7 +36,8 @@ pub(crate) trait Preconditioner {
 }
 
 /// The residual, preconditioned residual, direction and A × direction of
-/// [`pcg`].
+/// [`pcg`] and [`pcg_columns`]. Their contents do not outlive a solve, so
+/// one set serves every system of a run in turn.
 #[derive(Default)]
 pub(crate) struct CgWork {
     r: Vec<f64>,
@@ -81,7 +82,7 @@ pub(crate) enum Start {
 pub(crate) struct CgStop {
     pub(crate) absolute: f64,
     /// 0 for a solve to `absolute` alone; else the forcing term of an
-    /// inexact Picard step (see [`super::boundary::MG_FORCING`]).
+    /// inexact Picard step (see [`super::multigrid::MG_FORCING`]).
     pub(crate) forcing: f64,
     pub(crate) max_iterations: usize,
 }
@@ -170,4 +171,101 @@ fn cg_update(x: &mut [f64], r: &mut [f64], (p, q): (&[f64], &[f64]), alpha: f64)
         .iter()
         .sum::<f64>()
         .sqrt()
+}
+
+/// Conjugate gradients on the columns of A X = B in lockstep (one product
+/// with A and one preconditioner application for all columns an
+/// iteration), preconditioned by `precondition` (applied in place to every
+/// column of its argument), from `x` (in/out, column-major). `(b, r0)`: the
+/// right-hand sides and, when the caller formed it, the start's residual
+/// B − A X. A column ends at ‖r‖ ≤ `rtol` ‖b‖. Returns the iterations used,
+/// or None when a column broke down (pᵀAp ≤ 0 or NaN) or `max_iterations`
+/// did not suffice.
+pub(crate) fn pcg_columns(
+    a: &Csr,
+    (b, r0): (&[f64], Option<&[f64]>),
+    x: &mut [f64],
+    (rtol, max_iterations): (f64, usize),
+    work: &mut CgWork,
+    mut precondition: impl FnMut(&mut [f64]),
+) -> Option<usize> {
+    let m = a.rows;
+    let k = b.len() / m;
+    let CgWork { r, z, p, q } = work;
+    let col = |c: usize| c * m..(c + 1) * m;
+    // every vector is written whole before it is read
+    r.resize(m * k, 0.0);
+    match r0 {
+        Some(r0) => r.copy_from_slice(r0),
+        None => {
+            for c in 0..k {
+                a.residual(&b[col(c)], &x[col(c)], &mut r[col(c)]);
+            }
+        }
+    }
+    let target: Vec<f64> = (0..k)
+        .map(|c| rtol * dot(&b[col(c)], &b[col(c)]).sqrt())
+        .collect();
+    let mut done: Vec<bool> = (0..k)
+        .map(|c| dot(&r[col(c)], &r[col(c)]).sqrt() <= target[c])
+        .collect();
+    if done.iter().all(|d| *d) {
+        return Some(0);
+    }
+    z.clear();
+    z.extend_from_slice(r);
+    precondition(z);
+    p.clear();
+    p.extend_from_slice(z);
+    let mut rz: Vec<f64> = (0..k).map(|c| dot(&r[col(c)], &z[col(c)])).collect();
+    q.resize(m * k, 0.0);
+    let mut used = 0;
+    loop {
+        if used == max_iterations {
+            return None;
+        }
+        used += 1;
+        for (pk, qk) in p.chunks_exact(m).zip(q.chunks_exact_mut(m)) {
+            a.spmv(pk, qk);
+        }
+        for c in 0..k {
+            if done[c] {
+                continue;
+            }
+            let pq = dot(&p[col(c)], &q[col(c)]);
+            if pq.is_nan() || pq <= 0.0 {
+                return None;
+            }
+            let alpha = rz[c] / pq;
+            x[col(c)]
+                .par_iter_mut()
+                .zip(&p[col(c)])
+                .for_each(|(xi, pi)| *xi += alpha * pi);
+            r[col(c)]
+                .par_iter_mut()
+                .zip(&q[col(c)])
+                .for_each(|(ri, qi)| *ri -= alpha * qi);
+            if dot(&r[col(c)], &r[col(c)]).sqrt() <= target[c] {
+                done[c] = true;
+            }
+        }
+        if done.iter().all(|d| *d) {
+            // converged: no preconditioner application for a next direction
+            return Some(used);
+        }
+        z.copy_from_slice(r);
+        precondition(z);
+        for c in 0..k {
+            if done[c] {
+                continue;
+            }
+            let rz_new = dot(&r[col(c)], &z[col(c)]);
+            let beta = rz_new / rz[c];
+            rz[c] = rz_new;
+            p[col(c)]
+                .par_iter_mut()
+                .zip(&z[col(c)])
+                .for_each(|(pi, zi)| *pi = zi + beta * *pi);
+        }
+    }
 }
