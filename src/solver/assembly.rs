@@ -29,9 +29,9 @@ use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::amg::RowDot;
 use super::mesh::{Cell, Mesh};
 use super::metric::MetricError;
+use super::sparse::RowDot;
 use super::surface::{Surface, beltrami_of_jet, height_gradient};
 use super::target_metric::{DEGENERATE_AREA, Diffusion, TargetError, TargetMetric, diffusion};
 
@@ -771,7 +771,7 @@ impl Assembly {
 }
 
 /// K's rows for the Lanczos estimate of ρ(D⁻¹K) that every reduced system's
-/// multigrid setup can use (see [`super::amg::lanczos_estimate`]).
+/// multigrid setup can use (see [`super::linear::amg::lanczos_estimate`]).
 impl RowDot for Assembly {
     fn rows(&self) -> usize {
         self.row_start.len() - 1
