@@ -87,7 +87,7 @@ pub fn protocol(lambda2: f64) -> Params {
 }
 
 /// Runs the protocol on `mesh` for every row of `paper` (one row a core at
-/// a time, see [`each_on_a_core`]); the initial row is the mesh itself.
+/// a time, see `each_on_a_core`); the initial row is the mesh itself.
 ///
 /// The rows start in order of decreasing λ²: a larger λ² moves the nodes
 /// farther each iteration, so its CG solves need more iterations and its

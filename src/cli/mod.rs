@@ -117,7 +117,7 @@ pub struct MeshSource {
     /// Input mesh: JSON mesh format, or .glb / .gltf with (u, v) in TEXCOORD_0.
     #[arg(long, value_name = "IN.json|IN.glb|IN.gltf")]
     pub mesh: Option<PathBuf>,
-    /// Generate the input mesh: structured:NUxNV, triangles:NUxNV or delaunay:N[:SEED].
+    /// Generate the input mesh: `structured:NUxNV`, `triangles:NUxNV` or `delaunay:N[:SEED]`.
     #[arg(long, value_name = "SPEC")]
     pub generate: Option<String>,
 }

@@ -11,7 +11,7 @@
 //!   [`super::jobs`]);
 //! - a connection with no request in flight is closed after the header
 //!   deadline if it has not sent a request yet (the handshake, on HTTP/2),
-//!   and after the idle deadline otherwise ([`super::activity`]);
+//!   and after the idle deadline otherwise (`activity`);
 //! - HTTP/2 keep-alive pings close a connection whose peer stopped
 //!   answering, even while it has a stream open;
 //! - at most `max_connections` are served; past that, a small reserve of

@@ -633,7 +633,7 @@ impl Assembly {
     /// Refills K and f for the current positions `uv` and reference vertices.
     ///
     /// No pass zeroes them first: the first cell to write an entry stores
-    /// its contribution (its slot carries [`FIRST`]) and the later ones add,
+    /// its contribution (its slot carries `FIRST`) and the later ones add,
     /// the same sums in the same order as adding to zero. The entries of f
     /// at a node have the same first cell as the node's diagonal entry of K,
     /// whose flag they use. (At 10⁶ nodes K's values are 72 MB a pass.)

@@ -8,7 +8,7 @@
 //! numbering is that poor ([`NodeOrder::of`]), the solver works on a copy
 //! numbered along a Hilbert curve in (u, v), neighbours in the plane being
 //! neighbours in memory, and hands back the nodes, cells and per-cell
-//! results in the caller's numbering ([`NodeOrder::restore`]).
+//! results in the caller's numbering ([`NodeOrder::restore_mesh`], [`NodeOrder::restore_nodes`]).
 
 use super::mesh::{Cell, Mesh};
 
@@ -80,7 +80,7 @@ fn relabel(cell: &Cell, map: impl Fn(usize) -> usize) -> Cell {
 
 impl NodeOrder {
     /// The Hilbert renumbering of `mesh` when its numbering is poor (see
-    /// [`SPAN_FACTOR`]), else None. The nodes go in the order of their
+    /// `SPAN_FACTOR`), else None. The nodes go in the order of their
     /// Hilbert index in the bounding box of (u, v) (ties by old number), the
     /// cells in the order of their lowest new node number (ties by old
     /// number). The mesh must be valid (finite coordinates, indices in range).

@@ -3,7 +3,7 @@
 //! The target metric depends on the nodes, so the grid equations are
 //! nonlinear. Each iteration freezes the reference elements at the current
 //! nodes, assembles K and f, and solves the two linear systems
-//! K a^i = −λ² f^i (with the boundary values of [`super::boundary`]) for the
+//! K a^i = −λ² f^i (with the boundary values of the `constraints` module) for the
 //! next nodes.
 //!
 //! ## Stopping

@@ -17,9 +17,9 @@ pub(crate) const DIRECT_MAX_UNKNOWNS: usize = 30_000;
 /// Which linear solver the reduced systems use.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum LinearSolver {
-    /// Sparse Cholesky up to [`DIRECT_MAX_UNKNOWNS`] unknowns, multigrid CG
+    /// Sparse Cholesky up to `DIRECT_MAX_UNKNOWNS` unknowns, multigrid CG
     /// above. Meshes with triangles follow the same rule and start on safe
-    /// hierarchies ([`SpdSolver::start_safe`]): on random Delaunay meshes
+    /// hierarchies (`SpdSolver::start_safe`): on random Delaunay meshes
     /// the Jacobi smoother with the estimated bound lets CG break down (the
     /// local modes of badly shaped cells escape the Lanczos steps), and a
     /// safe start costs one setup a system instead of two. A system whose

@@ -6,7 +6,7 @@
 //! over the knot box `[knots_u[p], knots_u[n_u]] × [knots_v[q], knots_v[n_v]]`
 //! (n_u rows of n_v control points). The first and second derivatives are
 //! exact: the basis-function derivatives by the Cox–de Boor recurrences
-//! ([`basis`], A2.2/A2.3), the derivatives of the homogeneous surface
+//! (`basis`, A2.2/A2.3), the derivatives of the homogeneous surface
 //! (wx, wy, wz, w) as for a non-rational one (A3.6), and for a rational patch
 //! the quotient rule on them (A4.4).
 //!
@@ -20,7 +20,7 @@
 //!
 //! Limits ([`MAX_DEGREE`], [`MAX_CONTROL_POINTS`]) bound the work of one
 //! evaluation and of the checks, as the expression limits do for expressions;
-//! [`validate`] names the field and index of every fault.
+//! `validate` names the field and index of every fault.
 
 mod basis;
 mod validate;
@@ -59,7 +59,7 @@ pub struct NurbsSpec {
 }
 
 impl NurbsSpec {
-    /// Checks the spec ([`validate`]) and builds the patch: every field
+    /// Checks the spec (`validate`) and builds the patch: every field
     /// first, then that a periodic patch closes, then that the patch is
     /// finite and regular (h > 0) over its knot spans.
     pub fn build(&self) -> Result<NurbsSurface, SurfaceError> {
