@@ -30,8 +30,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::mesh::{Cell, Mesh};
-use super::metric::MetricError;
 use super::sparse::RowDot;
+use super::surface::metric::MetricError;
 use super::surface::{Surface, beltrami_of_jet, height_gradient};
 use super::target_metric::{DEGENERATE_AREA, Diffusion, TargetError, TargetMetric, diffusion};
 

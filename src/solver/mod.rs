@@ -12,7 +12,6 @@ pub(crate) mod constraints;
 pub mod generate;
 pub(crate) mod linear;
 pub mod mesh;
-pub mod metric;
 pub mod ordering;
 pub mod picard;
 pub mod quality;
@@ -35,6 +34,9 @@ pub use picard::{
     Control, IterationInfo, IterationRecord, NoProgress, Progress, StopReason, StopRule,
 };
 pub use quality::{CellQuality, QualitySummary};
+/// The surface metric ([`surface::metric`]), also at this path for the
+/// renderer, the formats and the fuzz targets.
+pub use surface::metric;
 pub use surface::{Surface, SurfaceInfo};
 pub use target_metric::TargetMetric;
 

@@ -3,8 +3,8 @@
 
 use std::f64::consts::PI;
 
-use super::super::metric::MetricError;
 use super::super::trig::{exp_lanes, sincos_lanes, sincos_wide_lanes};
+use super::metric::MetricError;
 use super::{
     Domain, Jet, ParametricMap, Scalar, Surface, SurfaceInfo, beltrami_of_graph,
     beltrami_one_by_one, graph_beltrami,

@@ -9,12 +9,13 @@
 
 pub mod catalog;
 pub mod expr;
+pub mod metric;
 pub mod spec;
 
 use num_dual::{DualNum, HyperDual64};
 use serde::{Deserialize, Serialize};
 
-use super::metric::{MetricError, metric_terms};
+use metric::{FirstFundamentalForm, MetricError, metric_terms};
 
 pub use catalog::{Builtin, catalog};
 pub use expr::{ExplicitSurface, Expr, ExprError, ParametricSurface};
@@ -312,7 +313,7 @@ pub fn check_regular(surface: &dyn Surface, n: usize) -> Result<(), SurfaceError
         if all.iter().flatten().any(|c| !c.is_finite()) {
             return Err(SurfaceError::NotFinite { u, v });
         }
-        let m = crate::solver::metric::FirstFundamentalForm::from_jet(&jet);
+        let m = FirstFundamentalForm::from_jet(&jet);
         if !m.det.is_finite() || m.det <= 0.0 {
             return Err(SurfaceError::Singular { u, v });
         }

@@ -9,8 +9,8 @@
 //!   surfaces provide exactly.
 //! - Gaussian curvature K = (LN − M²)/h from the second fundamental form.
 
-use super::surface::{Jet, Surface};
-use super::vec3::{cross, dot};
+use super::super::vec3::{cross, dot};
+use super::{Jet, Surface};
 
 /// h_uu, h_uv, h_vv and h = h_uu h_vv − h_uv² at one point (Eq. 13).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -134,8 +134,8 @@ pub fn unit_normal(j: &Jet) -> [f64; 3] {
 
 #[cfg(test)]
 mod tests {
+    use super::super::Builtin;
     use super::*;
-    use crate::solver::surface::Builtin;
 
     fn close(a: f64, b: f64, tol: f64) {
         assert!((a - b).abs() <= tol, "{a} vs {b}");
