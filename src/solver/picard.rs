@@ -38,119 +38,22 @@
 use std::time::Instant;
 
 use rayon::prelude::*;
-use serde::{Deserialize, Serialize};
 
 use super::assembly::{Assembly, ElementParams};
 use super::constraints::Constraints;
 use super::linear::LinearSolver;
 use super::mesh::{Cell, CellState, Mesh, Topology, cell_state};
+use super::params::{
+    Adapted, Control, IterationInfo, IterationRecord, Params, PhaseSeconds, Progress, Report,
+    SolveError, SolverStats, StopReason, StopRule,
+};
 use super::quality::{self, QualitySummary};
 use super::reduced::ReducedSystems;
 use super::surface::Surface;
 use super::target_metric::{Seams, reference_positions};
-use super::{Adapted, Params, PhaseSeconds, Report, SolveError, SolverStats};
 
 /// How many times a step that folds a cell is halved before the run stops.
 pub const MAX_HALVINGS: usize = 12;
-
-/// Which rule ends the iteration.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StopRule {
-    /// Keep the best iterate by the paper's quality metric; stop after
-    /// `patience` iterations without improvement.
-    #[default]
-    Best,
-    /// Stop when the displacement is at most `tolerance`.
-    Tolerance,
-    /// Run exactly `max_iterations`.
-    Iterations,
-}
-
-impl StopRule {
-    pub fn name(self) -> &'static str {
-        match self {
-            StopRule::Best => "best",
-            StopRule::Tolerance => "tolerance",
-            StopRule::Iterations => "iterations",
-        }
-    }
-
-    pub fn from_name(s: &str) -> Option<Self> {
-        [StopRule::Best, StopRule::Tolerance, StopRule::Iterations]
-            .into_iter()
-            .find(|r| r.name() == s)
-    }
-}
-
-/// Why the iteration ended.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum StopReason {
-    /// The displacement fell to `tolerance` or below.
-    Converged,
-    /// `best`: the quality did not improve for `patience` iterations.
-    NoImprovement,
-    /// `max_iterations` were run.
-    MaxIterations,
-    /// A step would have folded a cell (or made it degenerate) even after damping.
-    FoldGuard,
-}
-
-/// What an observer learns after each iteration.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct IterationInfo {
-    pub iteration: usize,
-    pub max_iterations: usize,
-    /// Largest nodal displacement in (u, v) in this iteration.
-    pub displacement: f64,
-    /// Mean deviation from orthogonality of this iterate, degrees.
-    pub mean_deviation_deg: f64,
-    pub folded_cells: usize,
-    /// The best iterate so far (by folded cells, then mean deviation).
-    pub best_iteration: usize,
-    pub best_mean_deviation_deg: f64,
-}
-
-/// Whether to go on.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Control {
-    Continue,
-    Cancel,
-}
-
-/// Observes the iterations and may cancel the run. Called on the solver's
-/// thread after every iteration; `Send` so that a service can hand the solve
-/// to a worker thread.
-pub trait Progress: Send {
-    fn iteration(&mut self, info: &IterationInfo) -> Control;
-}
-
-impl<F: FnMut(&IterationInfo) -> Control + Send> Progress for F {
-    fn iteration(&mut self, info: &IterationInfo) -> Control {
-        self(info)
-    }
-}
-
-/// An observer that never cancels.
-pub struct NoProgress;
-
-impl Progress for NoProgress {
-    fn iteration(&mut self, _: &IterationInfo) -> Control {
-        Control::Continue
-    }
-}
-
-/// One row of the report's history.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct IterationRecord {
-    pub iteration: usize,
-    pub displacement: f64,
-    pub mean_deviation_deg: f64,
-    pub folded_cells: usize,
-    /// Step length after damping (1 when the full step was taken).
-    pub step: f64,
-}
 
 /// None when `next` folds or degenerates a cell that `was` says was neither
 /// ([`super::mesh::is_degenerate`]), or puts a node outside the domain;
@@ -564,7 +467,7 @@ pub(super) fn run(
     let initial = s.initial.clone();
     let mut best = (initial.folded_cells, initial.mean_deviation_deg, 0usize);
     // the best iterate's nodes are kept only where they may be returned
-    let keep_best = params.stop == super::StopRule::Best;
+    let keep_best = params.stop == StopRule::Best;
     let mut best_uv = if keep_best { s.cur.clone() } else { vec![] };
     let mut history = Vec::new();
     let mut damped_steps = 0;
@@ -608,14 +511,12 @@ pub(super) fn run(
             return Err(SolveError::Cancelled { iteration: it });
         }
         match params.stop {
-            super::StopRule::Iterations => {}
-            super::StopRule::Tolerance | super::StopRule::Best
-                if displacement <= params.tolerance =>
-            {
+            StopRule::Iterations => {}
+            StopRule::Tolerance | StopRule::Best if displacement <= params.tolerance => {
                 stop_reason = StopReason::Converged;
                 break;
             }
-            super::StopRule::Best if it - best.2 >= params.patience => {
+            StopRule::Best if it - best.2 >= params.patience => {
                 stop_reason = StopReason::NoImprovement;
                 break;
             }
@@ -624,7 +525,7 @@ pub(super) fn run(
     }
 
     let (final_uv, returned) = match params.stop {
-        super::StopRule::Best => (best_uv, best.2),
+        StopRule::Best => (best_uv, best.2),
         _ => (std::mem::take(&mut s.cur), iterations),
     };
     let solver = SolverStats {
@@ -669,10 +570,15 @@ pub(super) fn run(
 
 #[cfg(test)]
 mod tests {
+    use super::super::constraints::BoundaryCondition;
     use super::super::generate::{self, Diagonal};
+    use super::super::linear::LinearSolver;
+    use super::super::mesh::{count_folded, is_degenerate};
+    use super::super::params::{NoProgress, Parallelism};
     use super::super::surface::Builtin;
-    use super::super::{BoundaryCondition, LinearSolver, Parallelism, Params, StopRule, adapt};
+    use super::super::target_metric::TargetMetric;
     use super::*;
+    use crate::solver::{adapt, adapt_with_solver};
 
     /// The largest change of a coordinate between two node sets.
     fn max_moved(a: &[[f64; 2]], b: &[[f64; 2]]) -> f64 {
@@ -746,7 +652,7 @@ mod tests {
     fn uniform_plane_grid_is_a_fixed_point_with_multigrid() {
         let mesh = generate::structured(&Builtin::Plane.domain(), 41, 41).unwrap();
         let p = params(0.0, BoundaryCondition::Fixed, StopRule::Iterations, 5);
-        let a = super::super::adapt_with_solver(
+        let a = adapt_with_solver(
             &mesh,
             &Builtin::Plane,
             &p,
@@ -769,15 +675,7 @@ mod tests {
         let mesh = generate::structured(&Builtin::Corkscrew.domain(), 61, 31).unwrap();
         let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, 8);
         let run = |solver, par| {
-            super::super::adapt_with_solver(
-                &mesh,
-                &Builtin::Corkscrew,
-                &p,
-                par,
-                solver,
-                &mut NoProgress,
-            )
-            .unwrap()
+            adapt_with_solver(&mesh, &Builtin::Corkscrew, &p, par, solver, &mut NoProgress).unwrap()
         };
         let direct = run(LinearSolver::Direct, Parallelism::Sequential);
         let mg1 = run(LinearSolver::Multigrid, Parallelism::Sequential);
@@ -798,7 +696,7 @@ mod tests {
         let mesh = generate::delaunay(&Builtin::Corkscrew.domain(), 3000, 1).unwrap();
         let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, 4);
         let run = |solver| {
-            super::super::adapt_with_solver(
+            adapt_with_solver(
                 &mesh,
                 &Builtin::Corkscrew,
                 &p,
@@ -867,7 +765,7 @@ mod tests {
         );
         for (mesh, surface, n, bound) in [table, random, raw] {
             let p = params(0.002, BoundaryCondition::Sliding, StopRule::Iterations, n);
-            let a = super::super::adapt_with_solver(
+            let a = adapt_with_solver(
                 &mesh,
                 &surface,
                 &p,
@@ -900,7 +798,7 @@ mod tests {
                 p[1] += (rng.next_f64() - 0.5) * 0.09;
             }
         }
-        let before = super::super::mesh::count_folded(&mesh.uv, &mesh.cells);
+        let before = count_folded(&mesh.uv, &mesh.cells);
         assert!(before > 0, "the test mesh must start folded");
         let p = params(0.0, BoundaryCondition::Fixed, StopRule::Best, 300);
         let a = adapt(
@@ -1066,7 +964,7 @@ mod tests {
             }
         }
         let mesh = Mesh::new(quads.uv.clone(), cells);
-        for metric in super::super::TargetMetric::ALL {
+        for metric in TargetMetric::ALL {
             let p = Params {
                 metric,
                 ..params(0.002, BoundaryCondition::Sliding, StopRule::Best, 150)
@@ -1094,8 +992,7 @@ mod tests {
     /// on a mesh the assembly accepts.
     #[test]
     fn steps_that_collapse_a_cell_are_damped() {
-        use super::super::TargetMetric::{Coarse, Euclidean};
-        use super::super::mesh::is_degenerate;
+        use TargetMetric::{Coarse, Euclidean};
         let (fixed, sliding) = (BoundaryCondition::Fixed, BoundaryCondition::Sliding);
         let saddle = Builtin::MonkeySaddle.domain();
         let table = Builtin::Table.domain();
@@ -1226,7 +1123,7 @@ mod tests {
     fn indefinite_quadratic_metric_fails_loudly() {
         let mesh = generate::structured(&Builtin::Table.domain(), 21, 21).unwrap();
         let p = Params {
-            metric: super::super::TargetMetric::CoarseQuadratic,
+            metric: TargetMetric::CoarseQuadratic,
             c: -0.05,
             ..Params::default()
         };
@@ -1244,10 +1141,12 @@ mod tests {
 
 #[cfg(test)]
 mod seam_tests {
+    use super::super::constraints::BoundaryCondition;
     use super::super::generate;
+    use super::super::params::{NoProgress, Parallelism};
     use super::super::surface::Builtin;
-    use super::super::{BoundaryCondition, Parallelism, Params, StopRule, adapt};
     use super::*;
+    use crate::solver::adapt;
 
     /// On the corrugated surface (periodic in u) the nodes of u = 0 and
     /// u = 2π slide together: the seam stays closed.
