@@ -9,6 +9,7 @@
 
 pub mod catalog;
 pub mod expr;
+pub mod project;
 pub mod spec;
 
 use num_dual::{DualNum, HyperDual64};
