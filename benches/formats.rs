@@ -38,16 +38,16 @@ fn glb_encode(bencher: Bencher, case: &Case) {
     let mesh = case.mesh();
     let surface = surface(case);
     bencher
-        .counter(divan::counter::BytesCount::of_slice(&gltf::encode_glb(
-            &mesh, surface, None,
-        )))
-        .bench_local(|| gltf::encode_glb(black_box(&mesh), surface, None));
+        .counter(divan::counter::BytesCount::of_slice(
+            &gltf::encode_glb(&mesh, surface, None).unwrap(),
+        ))
+        .bench_local(|| gltf::encode_glb(black_box(&mesh), surface, None).unwrap());
 }
 
 #[divan::bench(args = cases(), sample_count = 20, max_time = 10)]
 fn glb_decode(bencher: Bencher, case: &Case) {
     let surface = surface(case);
-    let bytes = gltf::encode_glb(&case.mesh(), surface, None);
+    let bytes = gltf::encode_glb(&case.mesh(), surface, None).unwrap();
     let limits = gltf::GltfLimits::default();
     bencher
         .counter(divan::counter::BytesCount::of_slice(&bytes))

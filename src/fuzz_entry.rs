@@ -260,7 +260,7 @@ fn gltf_round_trip(m: &Mesh, surface: &Builtin) {
         gltf::decode(bytes, UvSource::Texcoord, surface, &limits)
             .unwrap_or_else(|e| panic!("the writer's glTF does not read back: {e}"))
     };
-    let glb = read(&gltf::encode_glb(m, surface, None));
+    let glb = read(&gltf::encode_glb(m, surface, None).expect("a fuzzed mesh fits a .glb"));
     let gltf = read(&gltf::encode_gltf(m, surface, None));
     assert_eq!(uv_bits(&glb), uv_bits(&gltf));
     assert_eq!(glb.cells, m.cells, "cells changed in a glTF round trip");
@@ -275,7 +275,7 @@ fn gltf_round_trip(m: &Mesh, surface: &Builtin) {
             );
         }
     }
-    let again = read(&gltf::encode_glb(&glb, surface, None));
+    let again = read(&gltf::encode_glb(&glb, surface, None).expect("a fuzzed mesh fits a .glb"));
     assert_eq!(
         uv_bits(&again),
         uv_bits(&glb),

@@ -792,7 +792,8 @@ fn check_on_surface(case: &Case, run: &Run, a: &Adapted) -> Result<(), TestCaseE
     }
     // the glTF mesh: one vertex a node, POSITION = x(uv) and TEXCOORD_0 = uv as f32
     let glb =
-        beltrami::formats::gltf::encode_glb(&a.mesh, surface, Some(a.cell_quality.as_slice()));
+        beltrami::formats::gltf::encode_glb(&a.mesh, surface, Some(a.cell_quality.as_slice()))
+            .map_err(|e| TestCaseError::fail(format!("no .glb: {e}")))?;
     let doc = ::gltf::Gltf::from_slice(&glb)
         .map_err(|e| TestCaseError::fail(format!("glb output does not parse: {e}")))?;
     let blob = doc.blob.as_deref();

@@ -9,6 +9,20 @@ pub mod json;
 
 use crate::solver::mesh::MeshError;
 
+/// Why a mesh could not be written in a format.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum EncodeError {
+    /// A `.glb` states its length, header and chunks included, as a `u32`.
+    #[error("the mesh is too large for a .glb ({length} bytes)")]
+    TooLargeForGlb { length: usize },
+}
+
+impl From<EncodeError> for std::io::Error {
+    fn from(e: EncodeError) -> Self {
+        std::io::Error::new(std::io::ErrorKind::InvalidInput, e.to_string())
+    }
+}
+
 /// Why a mesh file could not be read. Every variant names what is wrong and,
 /// where the parser knows it, where.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]

@@ -514,7 +514,11 @@ async fn result(
                     .map_err(ApiError::internal)?;
                 let per_cell = q.per_cell.unwrap_or_default();
                 Ok(match format {
-                    ResultFormat::Glb => gltf::encode_glb(&mesh, surface.as_ref(), Some(&per_cell)),
+                    // the request limits (by default) keep a mesh far within
+                    // what a .glb holds: one it cannot hold is a stored job
+                    // that cannot be converted
+                    ResultFormat::Glb => gltf::encode_glb(&mesh, surface.as_ref(), Some(&per_cell))
+                        .map_err(ApiError::internal)?,
                     _ => gltf::encode_gltf(&mesh, surface.as_ref(), Some(&per_cell)),
                 })
             })

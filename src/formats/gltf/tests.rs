@@ -236,7 +236,7 @@ fn extras_are_the_json_of_the_cells() {
 fn glb_written_to_a_stream_is_the_same_file() {
     let s = Builtin::Corkscrew;
     let mesh = generate::split_triangles(&s.domain(), 7, 5, Diagonal::AntiDiagonal).unwrap();
-    let whole = encode_glb(&mesh, &s, None);
+    let whole = encode_glb(&mesh, &s, None).unwrap();
     let mut streamed = Vec::new();
     encode_glb_to(&mesh, &s, None, &mut streamed).unwrap();
     assert_eq!(streamed, whole);
@@ -254,7 +254,7 @@ fn round_trips_keep_cells_and_uv() {
         let (_, per_cell) = quality::assess(&m.cells, &m.uv, &s);
         let gltf = encode_gltf(&m, &s, Some(&per_cell));
         assert!(gltf.starts_with(b"{"));
-        let glb = [None, Some(per_cell.as_slice())].map(|q| encode_glb(&m, &s, q));
+        let glb = [None, Some(per_cell.as_slice())].map(|q| encode_glb(&m, &s, q).unwrap());
         for file in glb.iter().chain([&gltf]) {
             let back = decode(file, UvSource::Texcoord, &s, &NO_LIMITS).unwrap();
             assert_eq!(back.cells, m.cells);
@@ -269,7 +269,7 @@ fn output_layout_and_attributes() {
     let s = Builtin::Corkscrew;
     let m = hybrid(&s.domain(), 7, 5);
     let (_, per_cell) = quality::assess(&m.cells, &m.uv, &s);
-    let out = encode_glb(&m, &s, Some(&per_cell));
+    let out = encode_glb(&m, &s, Some(&per_cell)).unwrap();
     assert_eq!(out.len() % 4, 0);
     assert_eq!(u32_at(&out, 8) as usize, out.len());
     let json_len = u32_at(&out, 12) as usize;
@@ -307,7 +307,7 @@ fn output_layout_and_attributes() {
         assert!(dot(face, at(&nor, a)) > 0.0, "triangle {t}");
     }
     // without quality, no COLOR_0
-    let plain = ::gltf::Gltf::from_slice(&encode_glb(&m, &s, None)).unwrap();
+    let plain = ::gltf::Gltf::from_slice(&encode_glb(&m, &s, None).unwrap()).unwrap();
     let attrs = &plain.document.as_json().meshes[0].primitives[0].attributes;
     assert!(!attrs.contains_key(&Checked::Valid(Semantic::Colors(0))));
     assert_eq!(deviation_colour(0.0), [0, 0, 255, 255]);
@@ -346,7 +346,7 @@ fn normals_where_the_surface_has_none() {
         let want = [p[0].cos(), p[0].sin(), -1.0].map(|c| c / 2f64.sqrt());
         assert!(dot(*n, want) > 0.99, "{p:?}: {n:?}");
     }
-    let back = read(&encode_glb(&m, &Cone, None)).unwrap();
+    let back = read(&encode_glb(&m, &Cone, None).unwrap()).unwrap();
     assert_eq!(back.cells, m.cells);
 }
 
@@ -370,7 +370,7 @@ fn minimal_glb_welds_shared_positions() {
 fn an_empty_mesh_is_a_file_with_nothing_to_read() {
     let s = Builtin::Plane;
     for out in [
-        encode_glb(&Mesh::default(), &s, None),
+        encode_glb(&Mesh::default(), &s, None).unwrap(),
         encode_gltf(&Mesh::default(), &s, None),
     ] {
         assert!(::gltf::Gltf::from_slice(&out).is_ok());
@@ -411,7 +411,7 @@ fn position_xy_on_an_explicit_surface() {
     let s = Builtin::MonkeySaddle;
     let m = hybrid(&s.domain(), 6, 5);
     let back = decode(
-        &encode_glb(&m, &s, None),
+        &encode_glb(&m, &s, None).unwrap(),
         UvSource::PositionXy,
         &s,
         &NO_LIMITS,
@@ -440,7 +440,7 @@ fn project_reads_positions_and_rejects_points_off_the_surface() {
     let sub_domain = Domain::new(0.5, 5.5, -1.2, 1.2);
     let m = hybrid(&sub_domain, 7, 6);
     let source = UvSource::Project { tolerance: 1e-5 };
-    let back = decode(&encode_glb(&m, &s, None), source, &s, &NO_LIMITS).unwrap();
+    let back = decode(&encode_glb(&m, &s, None).unwrap(), source, &s, &NO_LIMITS).unwrap();
     assert_eq!(back.cells, m.cells);
     for (a, b) in back.uv.iter().zip(&m.uv) {
         assert!((a[0] - b[0]).abs() < 1e-5 && (a[1] - b[1]).abs() < 1e-5);
@@ -448,7 +448,7 @@ fn project_reads_positions_and_rejects_points_off_the_surface() {
     // nodes on the domain's edges u = 0 and u = 2π come back on them
     let d = s.domain();
     let m = hybrid(&Domain::new(d.u0, d.u1, -1.2, 1.2), 9, 6);
-    let back = decode(&encode_glb(&m, &s, None), source, &s, &NO_LIMITS).unwrap();
+    let back = decode(&encode_glb(&m, &s, None).unwrap(), source, &s, &NO_LIMITS).unwrap();
     assert_same_boundary(&back, &m, &d);
     for (a, b) in back.uv.iter().zip(&m.uv) {
         assert!((a[0] - b[0]).abs() < 1e-5 && (a[1] - b[1]).abs() < 1e-5);
@@ -456,7 +456,7 @@ fn project_reads_positions_and_rejects_points_off_the_surface() {
     // and on a graph, on all four edges
     let g = Builtin::MonkeySaddle;
     let m = hybrid(&g.domain(), 6, 7);
-    let back = decode(&encode_glb(&m, &g, None), source, &g, &NO_LIMITS).unwrap();
+    let back = decode(&encode_glb(&m, &g, None).unwrap(), source, &g, &NO_LIMITS).unwrap();
     assert_same_boundary(&back, &m, &g.domain());
     // vertex 2 is 0.1 off the surface along the normal
     let on = |u: f64, v: f64| s.position(u, v).map(|c| c as f32);
@@ -498,7 +498,7 @@ fn edited_file_falls_back_to_the_triangles() {
 fn hostile_containers_are_errors() {
     let s = Builtin::Plane;
     let m = generate::structured(&s.domain(), 3, 3).unwrap();
-    let good = encode_glb(&m, &s, None);
+    let good = encode_glb(&m, &s, None).unwrap();
     for len in 0..good.len() {
         assert!(read(&good[..len]).is_err(), "truncated to {len}");
     }
@@ -713,7 +713,7 @@ fn corrupted_files_never_panic() {
     let (_, per_cell) = quality::assess(&m.cells, &m.uv, &s);
     let mut rng = SplitMix64::new(11);
     for good in [
-        encode_glb(&m, &s, Some(&per_cell)),
+        encode_glb(&m, &s, Some(&per_cell)).unwrap(),
         encode_gltf(&m, &s, None),
     ] {
         for _ in 0..1500 {

@@ -14,6 +14,7 @@ use gltf_json::{Index, Root};
 use rayon::prelude::*;
 
 use super::read::DATA_URI_PREFIXES;
+use crate::formats::EncodeError;
 use crate::solver::mesh::{Cell, Mesh};
 use crate::solver::metric::unit_normal;
 use crate::solver::quality::CellQuality;
@@ -48,26 +49,21 @@ pub(super) fn extras_json(cells: &[Cell]) -> String {
 
 /// The mesh as binary glTF (`.glb`): one vertex per node with POSITION,
 /// NORMAL, TEXCOORD_0 and, given the per-cell quality (one entry per cell),
-/// COLOR_0; the cells in the mesh's extras.
-///
-/// # Panics
-///
-/// When the mesh is too large for glTF (more than 4 GiB of data).
+/// COLOR_0; the cells in the mesh's extras. A mesh too large for a `.glb`
+/// (whose length is a `u32`) is an [`EncodeError::TooLargeForGlb`].
 pub fn encode_glb(
     mesh: &Mesh,
     surface: &dyn Surface,
     cell_quality: Option<&[CellQuality]>,
-) -> Vec<u8> {
+) -> Result<Vec<u8>, EncodeError> {
     let glb = glb_chunks(mesh, surface, cell_quality);
-    if let Err(e) = fits_a_glb(&glb) {
-        panic!("{e}");
-    }
-    glb.to_vec().expect("writing to a Vec cannot fail")
+    fits_a_glb(&glb)?;
+    Ok(glb.to_vec().expect("writing to a Vec cannot fail"))
 }
 
 /// [`encode_glb`] into `w`: the same bytes, written from the document's two
-/// chunks without the whole file formed in memory first (at 10⁶ nodes a
-/// copy of 90 MB). A mesh too large for a `.glb` is an error here.
+/// chunks without a copy of the whole file formed in memory first. A mesh
+/// too large for a `.glb` is an [`std::io::ErrorKind::InvalidInput`] error.
 pub fn encode_glb_to(
     mesh: &Mesh,
     surface: &dyn Surface,
@@ -75,7 +71,7 @@ pub fn encode_glb_to(
     w: &mut dyn std::io::Write,
 ) -> std::io::Result<()> {
     let glb = glb_chunks(mesh, surface, cell_quality);
-    fits_a_glb(&glb)?;
+    fits_a_glb(&glb).map_err(std::io::Error::from)?;
     glb.to_writer(w).map_err(|e| match e {
         ::gltf::Error::Io(e) => e,
         other => std::io::Error::other(other.to_string()),
@@ -109,13 +105,10 @@ pub(super) fn glb_length(glb: &::gltf::binary::Glb<'_>) -> usize {
 }
 
 /// Whether a `.glb` of these chunks can state its length (a u32).
-fn fits_a_glb(glb: &::gltf::binary::Glb<'_>) -> std::io::Result<()> {
+fn fits_a_glb(glb: &::gltf::binary::Glb<'_>) -> Result<(), EncodeError> {
     let length = glb_length(glb);
     if u32::try_from(length).is_err() {
-        return Err(std::io::Error::new(
-            std::io::ErrorKind::InvalidInput,
-            format!("the mesh is too large for a .glb ({length} bytes)"),
-        ));
+        return Err(EncodeError::TooLargeForGlb { length });
     }
     Ok(())
 }
