@@ -11,6 +11,7 @@ pub mod catalog;
 pub mod expr;
 pub mod metric;
 pub mod nurbs;
+pub mod project;
 pub mod spec;
 
 use num_dual::{DualNum, HyperDual64};
